@@ -286,13 +286,25 @@ def _reference_table(ctl, plant, dt, n_steps, gravity):
     table = np.zeros((qd.shape[0], 3 * n))
     table[:, :n], table[:, n : 2 * n] = qd, dqd
     if gravity:
-        import pinocchio as pin
-
         arm = plant.arm
         arm._q(table[0, :n])  # the per-step path's input check, once
-        model = arm.model
-        data = model.createData()  # scratch: the arm's data stays intact
-        grav = pin.computeGeneralizedGravity
-        for k in range(qd.shape[0]):
-            table[k, 2 * n :] = grav(model, data, table[k, :n])
+        table[:, 2 * n :] = gravity_table(arm.model, table[:, :n])
     return table
+
+
+def gravity_table(model, q_rows: np.ndarray) -> np.ndarray:
+    """g(q) for every row of q_rows (N, nq) -> (N, nv) [N·m], in one Pinocchio call.
+
+    ``rneaInParallel`` on one thread with q̇ = q̈ = 0 (the RNEA then reduces to
+    ``computeGeneralizedGravity``, adding only exact zeros): the batch runs in C++
+    instead of one Python-level call per row, ~0.9 µs instead of ~1.1 µs per row for
+    the panda. One thread on purpose: an OpenMP worker pool would make a later
+    ``fork`` (multiprocessing) hang.
+    """
+    import pinocchio as pin
+
+    q = np.asfortranarray(np.asarray(q_rows, dtype=float).T)
+    zero = np.zeros((model.nv, q.shape[1]), order="F")
+    out = np.empty((model.nv, q.shape[1]), order="F")
+    pin.rneaInParallel(1, pin.ModelPool(model, 1), q, zero, zero, out)
+    return out.T

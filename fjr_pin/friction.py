@@ -361,8 +361,13 @@ def friction_table(model, n: int) -> tuple[int, np.ndarray]:
 
 # --------------------------------------------------------------------------- models
 def _show(value) -> str:
+    """A parameter as text: a uniform per-joint array as ``[v]*n``, others on one line."""
     if isinstance(value, np.ndarray):
-        return np.array2string(value, precision=6, separator=", ", threshold=8)
+        if value.size > 1 and np.all(value == value.flat[0]):
+            return f"[{float(value.flat[0])!r}]*{value.size}"
+        return np.array2string(
+            value, precision=6, separator=", ", threshold=8, max_line_width=10**6
+        )
     return repr(value)
 
 
@@ -464,13 +469,18 @@ class FrictionModel:
 
     # ------------------------------------------------------------------ text
     def __repr__(self) -> str:
+        cached = self.__dict__.get("_repr_text")
+        if cached is not None:  # parameters are frozen and their arrays read-only
+            return cached
         parts = []
         for f in fields(self):
             unit = self._spec[f.name][0]
             parts.append(
                 f"{f.name}={_show(getattr(self, f.name))}" + (f" [{unit}]" if unit else "")
             )
-        return f"{type(self).__name__}({', '.join(parts)})"
+        text = f"{type(self).__name__}({', '.join(parts)})"
+        object.__setattr__(self, "_repr_text", text)
+        return text
 
     def describe(self) -> str:
         """A multi-line description: the law, then each parameter with unit and meaning."""

@@ -75,31 +75,32 @@ def spd_solve_into(A, shift, b, x, L):
     """Solve (A + diag(shift)) x = b by Cholesky, reading A's upper triangle only.
 
     A (n, n) symmetric positive definite (e.g. M(q) [kg·m²]); L (n, n) scratch for
-    the factor. A factor that is not positive definite yields NaN in x (the loop's
+    the factor (its diagonal left holding 1/L_jj). A factor that is not positive definite yields NaN in x (the loop's
     divergence check then stops the run).
     """
     n = b.shape[0]
+    # L's diagonal holds 1/L_jj: the solve then multiplies instead of dividing.
     for j in range(n):
         s = A[j, j] + shift[j]
         for k in range(j):
             s -= L[j, k] * L[j, k]
-        d = np.sqrt(s) if s > 0.0 else np.nan
-        L[j, j] = d
+        inv = 1.0 / np.sqrt(s) if s > 0.0 else np.nan
+        L[j, j] = inv
         for i in range(j + 1, n):
             s = A[j, i]
             for k in range(j):
                 s -= L[i, k] * L[j, k]
-            L[i, j] = s / d
+            L[i, j] = s * inv
     for i in range(n):
         s = b[i]
         for k in range(i):
             s -= L[i, k] * x[k]
-        x[i] = s / L[i, i]
+        x[i] = s * L[i, i]
     for i in range(n - 1, -1, -1):
         s = x[i]
         for k in range(i + 1, n):
             s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
+        x[i] = s * L[i, i]
 
 
 @njit(cache=True)

@@ -161,16 +161,7 @@ def simulate(
     rng = sensors.generator()
     flexible = bool(plant.flexible)
     N = n_steps + 1
-    rec = {key: np.zeros((N, n)) for key in ("q", "dq", "tau_m", "tau_c", "tau_f", "tau_ext")}
-    if flexible:
-        for key in ("theta", "dtheta", "tau_j"):
-            rec[key] = np.zeros((N, n))
-    if plant.nz:
-        rec["z"] = np.zeros((N, plant.nz))
     ideal = sensors.ideal
-    if not ideal:
-        for key in ("q", "dq", *(("theta", "dtheta", "tau_j") if flexible else ())):
-            rec["meas." + key] = np.zeros((N, n))
     t_axis = np.arange(N) * dt
 
     bar = None
@@ -227,6 +218,8 @@ def simulate(
                 o.compiled_sync(run.obs_state(j).copy(), run.R[n_steps, c0:c1].copy(), n_steps)
             if bar is not None:
                 bar.update(n_steps - bar.n)
+        if run is None:
+            rec = _new_recording(plant, N, ideal)
         for k in range(N if run is None else 0):
             t = k * dt
             q, v = plant.positions(x)
@@ -350,6 +343,21 @@ def simulate(
             stiffness=plant.K.tolist(), motor_inertia=plant.B.tolist(), damping=plant.D.tolist()
         )
     return SimResult(t=t_axis, signals=rec, meta=meta)
+
+
+def _new_recording(plant, N, ideal) -> dict[str, np.ndarray]:
+    """The Python loop's recording arrays (the compiled loop records into its own)."""
+    n, flexible = plant.nv, bool(plant.flexible)
+    rec = {key: np.zeros((N, n)) for key in ("q", "dq", "tau_m", "tau_c", "tau_f", "tau_ext")}
+    if flexible:
+        for key in ("theta", "dtheta", "tau_j"):
+            rec[key] = np.zeros((N, n))
+    if plant.nz:
+        rec["z"] = np.zeros((N, plant.nz))
+    if not ideal:
+        for key in ("q", "dq", *(("theta", "dtheta", "tau_j") if flexible else ())):
+            rec["meas." + key] = np.zeros((N, n))
+    return rec
 
 
 def _first_step(plant, x, dt, flexible) -> StepData:

@@ -105,8 +105,9 @@ def momentum_kernel(k, dt, M, C, g, q, dq, theta, dtheta, tau_j, tau_m_prev, par
             s += C[i, j] * dq[j] if matched else C[j, i] * dq[j]
         drift_prev[i] = s if not matched else -s  # Cᵀq̇ (euler) or −C q̇ (matched)
         g_prev[i] = g[i]
-        for j in range(n):
-            M_prev[i * n + j] = M[i, j]
+        if matched:  # only the matched form reads M_{k−1}
+            for j in range(n):
+                M_prev[i * n + j] = M[i, j]
         tj_prev[i] = tau_j[i] if tau_j.shape[0] == n else 0.0
         out[i] = r[i]
         out[2 * n + i] = p_hat[i]
