@@ -21,7 +21,7 @@ from numba import njit
 from .errors import ParameterError
 from .protocols import StepData
 from .trajectories import reference
-from .validation import joint_vector
+from .validation import compact_repr, joint_vector
 
 #: ``MotorPD.feedforward`` codes of the compiled kernels.
 FEEDFORWARD = {"tomei": 0, "gravity": 1, "none": 2}
@@ -61,6 +61,8 @@ def pd_controller_kernel(k, t, M, C, g, q, dq, theta, dtheta, tau_j, ref, par, s
 
 
 class _PD:
+    __repr__ = compact_repr
+
     def _check_at_construction(self):
         """Validate what can be checked before the arm is known (values, not lengths)."""
         for name, unit in (("kp", "N*m/rad"), ("kd", "N*m*s/rad")):
@@ -85,7 +87,7 @@ class _PD:
         return self._qd_const, np.zeros(n)
 
 
-@dataclass
+@dataclass(repr=False)
 class JointPDGravity(_PD):
     """τ = K_p(q_d − q) + K_d(q̇_d − q̇) + g(q): joint PD with gravity compensation.
 
@@ -138,7 +140,7 @@ class JointPDGravity(_PD):
         return pd_controller_kernel, par, np.zeros(n), ref
 
 
-@dataclass
+@dataclass(repr=False)
 class MotorPD(_PD):
     """Motor-position PD with gravity compensation for elastic joints, eq. (22) (Tomei 1991).
 

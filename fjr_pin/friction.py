@@ -51,7 +51,7 @@ import numpy as np
 from numba.extending import register_jitable
 
 from .errors import ParameterError
-from .validation import joint_vector, positive_scalar, state_vector
+from .validation import joint_vector, positive_scalar, show_value, state_vector
 
 __all__ = [
     "KERNELS",
@@ -360,17 +360,6 @@ def friction_table(model, n: int) -> tuple[int, np.ndarray]:
 
 
 # --------------------------------------------------------------------------- models
-def _show(value) -> str:
-    """A parameter as text: a uniform per-joint array as ``[v]*n``, others on one line."""
-    if isinstance(value, np.ndarray):
-        if value.size > 1 and np.all(value == value.flat[0]):
-            return f"[{float(value.flat[0])!r}]*{value.size}"
-        return np.array2string(
-            value, precision=6, separator=", ", threshold=8, max_line_width=10**6
-        )
-    return repr(value)
-
-
 @dataclass(frozen=True, eq=False, repr=False)
 class FrictionModel:
     """Base of the friction models: validation, broadcasting and the common interface.
@@ -425,7 +414,7 @@ class FrictionModel:
         if np.any(fs < fc):
             raise ParameterError(
                 f"fs [N·m]: expected fs >= fc (static friction at least the Coulomb level) "
-                f"for every joint, got fs = {_show(self.fs)} and fc = {_show(self.fc)}. "  # type: ignore[attr-defined]
+                f"for every joint, got fs = {show_value(self.fs)} and fc = {show_value(self.fc)}. "  # type: ignore[attr-defined]
                 "Fix: raise fs or lower fc (fs = fc removes the Stribeck effect)."
             )
 
@@ -476,7 +465,7 @@ class FrictionModel:
         for f in fields(self):
             unit = self._spec[f.name][0]
             parts.append(
-                f"{f.name}={_show(getattr(self, f.name))}" + (f" [{unit}]" if unit else "")
+                f"{f.name}={show_value(getattr(self, f.name))}" + (f" [{unit}]" if unit else "")
             )
         text = f"{type(self).__name__}({', '.join(parts)})"
         object.__setattr__(self, "_repr_text", text)
@@ -488,7 +477,9 @@ class FrictionModel:
         for f in fields(self):
             unit, _, meaning = self._spec[f.name]
             unit_txt = f" {unit}" if unit else ""
-            lines.append(f"  {f.name:15s} = {_show(getattr(self, f.name))}{unit_txt}  ({meaning})")
+            lines.append(
+                f"  {f.name:15s} = {show_value(getattr(self, f.name))}{unit_txt}  ({meaning})"
+            )
         lines.append("  The plant applies tau_f = -F (friction opposes motion).")
         return "\n".join(lines)
 

@@ -7,8 +7,10 @@ from typing import Any
 
 import numpy as np
 
+from .validation import compact_repr
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, repr=False)
 class Sine:
     """q_d(t) = center + amplitude · sin(2π f t + phase) (per joint).
 
@@ -30,8 +32,10 @@ class Sine:
         a = np.asarray(self.amplitude, dtype=float)
         return np.asarray(self.center, dtype=float) + a * np.sin(arg), a * w * np.cos(arg)
 
+    __repr__ = compact_repr
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, repr=False)
 class SmoothStep:
     """A minimum-jerk move from ``start`` to ``goal`` over [t0, t0 + duration] [rad, s]."""
 
@@ -49,6 +53,8 @@ class SmoothStep:
         a = np.asarray(self.start, dtype=float)
         b = np.asarray(self.goal, dtype=float)
         return a + (b - a) * shape, (b - a) * dshape
+
+    __repr__ = compact_repr
 
 
 def reference(q_des, t: float, n: int):

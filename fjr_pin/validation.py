@@ -122,3 +122,27 @@ def names_in(given: Sequence[str], valid: Sequence[str], what: str) -> None:
     unknown = [g for g in given if g not in valid]
     if unknown:
         raise ParameterError(f"unknown {what} {unknown}; expected one of {list(valid)}.")
+
+
+def show_value(value) -> str:
+    """A parameter as short text: a uniform array as ``[v]*n``, a short 1-D array as
+    ``[a, b, ...]`` (floats exactly, as ``repr`` writes them), anything else by ``repr``.
+
+    For reprs that end up in every result's metadata: numpy's own array printing
+    costs ~40 µs an array, more than a short simulation step loop.
+    """
+    if isinstance(value, np.ndarray):
+        if value.size > 1 and np.all(value == value.flat[0]):
+            return f"[{float(value.flat[0])!r}]*{value.size}"
+        if value.ndim == 1 and value.size <= 32:
+            return "[" + ", ".join(repr(float(v)) for v in value) + "]"
+        return np.array2string(value, precision=6, separator=", ", threshold=8)
+    return repr(value)
+
+
+def compact_repr(obj) -> str:
+    """``Name(field=value, ...)`` of a dataclass with :func:`show_value` values."""
+    from dataclasses import fields
+
+    parts = [f"{f.name}={show_value(getattr(obj, f.name))}" for f in fields(obj) if f.repr]
+    return f"{type(obj).__name__}({', '.join(parts)})"

@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from scipy.optimize import fsolve
 
@@ -27,6 +28,7 @@ from fjr_pin import (
     RigidPlant,
     StepData,
 )
+from fjr_pin.controllers import gravity_table
 from fjr_pin.friction import LuGre
 
 K_PANDA = 1e4  # [N*m/rad]
@@ -238,3 +240,44 @@ def test_report_experiment_sticks_within_static_friction(planar_2r):
 
     r0 = _report_run(planar_2r, None)
     assert np.abs(REPORT_QD - r0.q[-1]).max() < 1e-6
+
+
+# --------------------------------------------------------------------------- g(q_d) table
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_gravity_table_equals_pinocchio_gravity_per_row(name, rng):
+    """The batched g(q_d) of a moving reference is Pinocchio's computeGeneralizedGravity
+    of every row (the RNEA at zero velocity and acceleration adds only exact zeros)."""
+    arm = fp.RobotArm.from_name(name)
+    q = rng.uniform(-1.5, 1.5, (50, arm.nv))
+    table = gravity_table(arm.model, q)
+    data = arm.model.createData()
+    expected = np.array([pin.computeGeneralizedGravity(arm.model, data, row) for row in q])
+    assert table.shape == (50, arm.nv)
+    np.testing.assert_allclose(table, expected, rtol=0, atol=1e-12)
+
+
+def test_gravity_table_leaves_fork_usable(panda, rng):
+    """One thread, no OpenMP pool: a process forked afterwards runs Pinocchio and returns
+    (a worker pool of rneaInParallel makes such a child hang)."""
+    import multiprocessing as mp
+
+    gravity_table(panda.model, rng.uniform(-1, 1, (20, panda.nv)))
+    ctx = mp.get_context("fork")
+    with ctx.Pool(1) as pool:
+        result = pool.apply_async(_gravity_of_zero, (panda.nv,))
+        g = result.get(timeout=60)
+    np.testing.assert_allclose(g, panda.gravity_torque(np.zeros(panda.nv)), atol=1e-12)
+
+
+def _gravity_of_zero(n):
+    arm = fp.RobotArm.from_name("panda")
+    return gravity_table(arm.model, np.zeros((3, n)))[1]
+
+
+def test_reprs_are_compact_and_exact():
+    """Metadata reprs: uniform arrays as [v]*n, short arrays with exact floats."""
+    traj = fp.Sine(center=np.array([0.1, -1.5707963267948966, 0.0]), amplitude=np.full(3, 0.2))
+    text = repr(fp.MotorPD(np.array([100.0, 200.0, 300.0]), 5.0, traj))
+    assert "center=[0.1, -1.5707963267948966, 0.0]" in text
+    assert "amplitude=[0.2]*3" in text and "kp=[100.0, 200.0, 300.0]" in text
+    assert text.startswith("MotorPD(") and "feedforward='tomei'" in text

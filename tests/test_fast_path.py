@@ -232,3 +232,17 @@ def test_compiled_path_matches_radau_on_tracking(panda):
     q_des = np.array([TRAJ(t)[0] for t in ref.t])
     assert np.abs(ref.q - q_des).max() > 1e-2  # a real tracking error to resolve
     assert np.abs(fast.q - ref.q).max() < 1e-3
+
+
+def test_address_table_refuses_a_layout_the_kernel_would_misread():
+    """The kernel reads M and C column-major from raw addresses: anything else is refused
+    before the run with what came and what was expected."""
+    from fjr_pin.fast import _address
+
+    m = np.zeros((3, 3))  # C order
+    mf = np.asfortranarray(m)
+    assert _address(mf, "M", np.float64, (3, 3), "F") == mf.ctypes.data
+    with pytest.raises(RuntimeError, match=r"M is float64\(3, 3\) .*expected float64\(3, 3\), F"):
+        _address(m + np.eye(3)[:, ::-1], "M", np.float64, (3, 3), "F")
+    with pytest.raises(RuntimeError, match="expected float64"):
+        _address(np.zeros(4, dtype=np.float32), "g", np.float64, (4,), "C")
