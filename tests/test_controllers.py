@@ -243,16 +243,18 @@ def test_report_experiment_sticks_within_static_friction(planar_2r):
 
 
 # --------------------------------------------------------------------------- g(q_d) table
-@pytest.mark.parametrize("name", ["panda", "ur5"])
-def test_gravity_table_equals_pinocchio_gravity_per_row(name, rng):
+@pytest.mark.parametrize("rows", [1, 2, 50])
+@pytest.mark.parametrize("name", ["panda", "ur5", "pendulum_1dof"])
+def test_gravity_table_equals_pinocchio_gravity_per_row(name, rows, rng):
     """The batched g(q_d) of a moving reference is Pinocchio's computeGeneralizedGravity
-    of every row (the RNEA at zero velocity and acceleration adds only exact zeros)."""
+    of every row (the RNEA at zero velocity and acceleration adds only exact zeros),
+    also for one joint and one row (where a (1, N) array is both C and F ordered)."""
     arm = fp.RobotArm.from_name(name)
-    q = rng.uniform(-1.5, 1.5, (50, arm.nv))
+    q = rng.uniform(-1.5, 1.5, (rows, arm.nv))
     table = gravity_table(arm.model, q)
     data = arm.model.createData()
     expected = np.array([pin.computeGeneralizedGravity(arm.model, data, row) for row in q])
-    assert table.shape == (50, arm.nv)
+    assert table.shape == (rows, arm.nv)
     np.testing.assert_allclose(table, expected, rtol=0, atol=1e-12)
 
 
