@@ -398,8 +398,13 @@ class RobotArm:
         and C; g comes from ``computeGeneralizedGravity``; Cᵀq̇ and p are products of
         those results, not new Pinocchio calls.
         """
-        q = np.array(self._q(q))  # own copies: the caller may update its arrays in place
-        dq = np.array(self._dq(dq))
+        return self.terms_unchecked(self._q(q), self._dq(dq))
+
+    def terms_unchecked(self, q, dq) -> ModelTerms:
+        """:meth:`terms` without the input checks, for loops whose q, q̇ are float
+        arrays of nv by construction (the simulation loop)."""
+        q = np.array(q, dtype=float)  # own copies: the caller may update its arrays in place
+        dq = np.array(dq, dtype=float)
         model, data = self.model, self.data
         M = pin.crba(model, data, q).copy()
         C = pin.computeCoriolisMatrix(model, data, q, dq).copy()

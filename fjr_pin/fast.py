@@ -48,7 +48,13 @@ from numba import carray, farray, njit, types
 from numba.core import config as numba_config
 from numba.extending import intrinsic
 
-from .plant import flexible_step_into, joint_torque_into, rigid_step_into, step_work_shape
+from .plant import (
+    flexible_step_into,
+    joint_torque_into,
+    rigid_step_into,
+    state_is_valid,
+    step_work_shape,
+)
 
 __all__ = [
     "as_float",
@@ -296,17 +302,8 @@ def step_tail(k, M, C, g, F, I, R):
         rigid_step_into(x, tau_m, tau_ext, M, C, g, I[I_FKIND], ft, h, x_new, tau_f, work)
     for i in range(n):
         rec[4 * n + i] = tau_f[i]
-    vmax = F[1]
-    for i in range(nx):
-        if not math.isfinite(x_new[i]):
-            return STATUS_DIVERGED
-    for i in range(n, 2 * n):  # link velocities
-        if abs(x_new[i]) > vmax:
-            return STATUS_DIVERGED
-    if I[I_FLEX] != 0:
-        for i in range(3 * n, 4 * n):  # motor velocities
-            if abs(x_new[i]) > vmax:
-                return STATUS_DIVERGED
+    if not state_is_valid(x_new, n, I[I_FLEX] != 0, F[1]):
+        return STATUS_DIVERGED
     for i in range(nx):
         x[i] = x_new[i]
     tau_prev = vec(F, I, V_TAU_PREV)

@@ -64,6 +64,23 @@ def joint_torque_into(x, K, D, tau_j):
         tau_j[i] = K[i] * (x[2 * n + i] - x[i]) + D[i] * (x[3 * n + i] - x[n + i])
 
 
+@njit(cache=True)
+def state_is_valid(x, n, flexible, max_velocity):
+    """True when every entry of the state x = [q, q̇, (θ, θ̇,) z] is finite and no link
+    (or motor) velocity exceeds ``max_velocity`` [rad/s]: the loops' divergence test."""
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            return False
+    for i in range(n, 2 * n):  # link velocities
+        if abs(x[i]) > max_velocity:
+            return False
+    if flexible:
+        for i in range(3 * n, 4 * n):  # motor velocities
+            if abs(x[i]) > max_velocity:
+                return False
+    return True
+
+
 @register_jitable
 def step_work_shape(n: int) -> tuple[int, int]:
     """Shape of the scratch array the step kernels take for n joints."""

@@ -13,6 +13,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .errors import DivergenceError, ParameterError
+from .plant import state_is_valid
 from .protocols import Measurement, StepData
 from .result import SimResult
 from .sensors import Sensors
@@ -223,14 +224,14 @@ def simulate(
         for k in range(N if run is None else 0):
             t = k * dt
             q, v = plant.positions(x)
-            terms_true = arm.terms(q, v)
+            terms_true = arm.terms_unchecked(q, v)
             if flexible:
                 _, _, th, w, _ = plant.split(x)
                 true = Measurement(t, q, v, th, w, plant.joint_torque(x))
             else:
                 true = Measurement(t, q, v)
             meas = sensors.measure(true, rng)
-            terms = terms_true if ideal else arm.terms(meas.q, meas.dq)
+            terms = terms_true if ideal else arm.terms_unchecked(meas.q, meas.dq)
             step = StepData(k, t, dt, meas, terms, tau_prev, flexible)
             if k == 0:
                 controller.reset(step)
@@ -284,7 +285,7 @@ def simulate(
                 step_fn = plant.fast_step if integrator == "fast" else plant.symplectic_step
                 tf = np.zeros(n)
                 for s in range(substeps):
-                    tr = terms_true if s == 0 else arm.terms(*plant.positions(x))
+                    tr = terms_true if s == 0 else arm.terms_unchecked(*plant.positions(x))
                     x, out = step_fn(x, tau_m, tau_ext, tr, h)
                     tf += out.tau_f
                 rec["tau_f"][k] = tf / substeps
@@ -390,6 +391,8 @@ def _rk4(plant, x, u, e, h):
 
 
 def _check_state(plant, x, x_old, t, h, integrator, max_velocity):
+    if state_is_valid(np.ascontiguousarray(x, dtype=float), plant.nv, plant.flexible, max_velocity):
+        return
     finite = np.isfinite(x)
     vel_keys = ("dq", "dtheta")
     bad_key = bad_joint = None

@@ -587,3 +587,27 @@ def test_fast_step_stability_limit_is_omega_h_2(free_pendulum, wh):
     else:
         with pytest.raises(DivergenceError, match=r"omega_max\*h = 2\.10"):
             fp.simulate(plant, Zero(), 3.0, **kw)
+
+
+def test_state_is_valid_checks_finiteness_everywhere_and_speed_on_velocities():
+    """The one divergence test of both loops: every entry finite, |q̇|, |θ̇| <= limit;
+    positions and friction states may be large."""
+    from fjr_pin.plant import state_is_valid
+
+    n = 2
+    x = np.zeros(5 * n)  # [q, dq, theta, dtheta, z]
+    assert state_is_valid(x, n, True, 10.0)
+    for i, value, ok in [
+        (0, 1e6, True),  # a large position is not divergence
+        (8, np.nan, False),  # NaN in the friction state
+        (1, np.inf, False),
+        (3, 10.5, False),  # link velocity over the limit
+        (6, -10.5, False),  # motor velocity over the limit
+        (7, 10.0, True),  # at the limit
+    ]:
+        y = x.copy()
+        y[i] = value
+        assert state_is_valid(y, n, True, 10.0) is ok, (i, value)
+    rigid = np.array([0.0, 0.0, 20.0, 0.0])  # [q, dq] of 2 joints: dq_0 = 20
+    assert not state_is_valid(rigid, n, False, 10.0)
+    assert state_is_valid(np.array([50.0, 0.0, 1.0, 0.0]), n, False, 10.0)
