@@ -20,6 +20,7 @@ from .result import SimResult
 from .robots import available_robots
 from .sensors import Sensors
 from .simulation import INTEGRATORS, simulate
+from .sweep import PointError, SweepError, grid, sweep
 from .trajectories import Sine, SmoothStep
 
 __version__ = "0.1.0"
@@ -46,6 +47,7 @@ __all__ = [
     "MotorPD",
     "Observer",
     "ParameterError",
+    "PointError",
     "PointForce",
     "RigidPlant",
     "RobotArm",
@@ -55,7 +57,10 @@ __all__ = [
     "SmoothStep",
     "StepData",
     "Stribeck",
+    "SweepError",
     "UnknownRobotError",
     "available_robots",
+    "grid",
     "simulate",
+    "sweep",
 ]

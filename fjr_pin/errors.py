@@ -42,3 +42,10 @@ class DivergenceError(FjrPinError, RuntimeError):
         super().__init__(message)
         self.time = time
         self.signal = signal
+
+    def __reduce__(self):  # keyword-only fields: pickle (e.g. from a sweep worker) needs this
+        return _rebuild_divergence, (str(self), self.time, self.signal)
+
+
+def _rebuild_divergence(message: str, time: float, signal: str) -> DivergenceError:
+    return DivergenceError(message, time=time, signal=signal)
