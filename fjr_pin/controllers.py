@@ -295,18 +295,19 @@ def _reference_table(ctl, plant, dt, n_steps, gravity):
 
 
 def gravity_table(model, q_rows: np.ndarray) -> np.ndarray:
-    """g(q) for every row of q_rows (N, nq) -> (N, nv) [N·m], in one Pinocchio call.
+    """g(q) for every row of q_rows (N, nq) -> (N, nv) [N·m].
 
-    ``rneaInParallel`` on one thread with q̇ = q̈ = 0 (the RNEA then reduces to
-    ``computeGeneralizedGravity``, adding only exact zeros): the batch runs in C++
-    instead of one Python-level call per row, ~0.9 µs instead of ~1.1 µs per row for
-    the panda. One thread on purpose: an OpenMP worker pool would make a later
-    ``fork`` (multiprocessing) hang.
+    One ``computeGeneralizedGravity`` per row on a scratch Data (the arm's own data
+    stays intact), ~0.9 µs a row for the panda. Not ``rneaInParallel``: it is only
+    ~5 % faster on one thread (the full RNEA does more work than the gravity pass),
+    it sets the process-wide OpenMP thread count (``omp_set_num_threads``), with two
+    threads its worker pool makes a later ``fork`` hang, and Pinocchio builds without
+    OpenMP do not have it.
     """
     import pinocchio as pin
 
-    q = np.asfortranarray(np.asarray(q_rows, dtype=float).T)
-    zero = np.zeros((model.nv, q.shape[1]), order="F")
-    out = np.empty((model.nv, q.shape[1]), order="F")
-    pin.rneaInParallel(1, pin.ModelPool(model, 1), q, zero, zero, out)
-    return out.T
+    data = model.createData()
+    grav = pin.computeGeneralizedGravity
+    rows = np.ascontiguousarray(q_rows, dtype=float)
+    out = np.array([grav(model, data, q) for q in rows], dtype=float)
+    return out.reshape(rows.shape[0], model.nv)

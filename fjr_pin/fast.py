@@ -597,6 +597,8 @@ class CompiledRun:
                     te = te + load.joint_torque(arm, q, t)
                 tau_ext[:] = te
                 ext_zero[0] = False
+                # user code ran: the kernel must not read a buffer it replaced
+                self._check_addresses(data, P, f"a load's joint_torque (t = {t:.4f} s)")
             elif not ext_zero[0]:
                 tau_ext[:] = 0.0
                 ext_zero[0] = True
@@ -632,12 +634,19 @@ class CompiledRun:
                     break
                 if bar is not None and k % 1000 == 999:
                     bar.update(1000)
-        if not np.array_equal(self.address_table(data)[:P_F], P[:P_F]):
-            raise RuntimeError(
-                "compiled loop: Pinocchio moved data.M/C/g during the run, so the results "
-                "are not trustworthy. This is a bug; simulate(..., compiled=False) avoids it."
-            )
+        self._check_addresses(data, P, "the loop")
         return (status, k) if status else (STATUS_OK, self.n_steps)
+
+    def _check_addresses(self, data, P, where: str) -> None:
+        """Refuse to go on if data (or its M, C, g) is not the one the kernel reads."""
+        now = [int(a.ctypes.data) for a in (data.M, data.C, data.g)]
+        if now != P[:P_F].tolist()[: P_G + 1]:
+            raise RuntimeError(
+                f"compiled loop: the M/C/g buffers of arm.data were reallocated during the "
+                f"run (by {where}), so the compiled step would read freed memory. A load "
+                "must not assign arm.data.M/C/g; simulate(..., compiled=False) runs such "
+                "code."
+            )
 
     def _entry(self):
         """The kernel's compiled entry point for (int64, int64) once it exists.

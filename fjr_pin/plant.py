@@ -156,7 +156,8 @@ def flexible_step_into(
             w_new = (r - h * F0[i]) / (m + h * F1[i])
             F = F0[i] + F1[i] * w_new
         else:
-            w_new, F = friction_solve_joint(fkind, ftable, i, m, r, w, x[4 * n + i], h)
+            z = x[4 * n + i] if x.shape[0] > 4 * n else 0.0  # no state without friction
+            w_new, F = friction_solve_joint(fkind, ftable, i, m, r, w, z, h)
         x_new[3 * n + i] = w_new
         tau_f[i] = -F
         rhs[i] = h * (spring + D[i] * (w_new - v) - g[i] + tau_ext[i])

@@ -259,8 +259,8 @@ def test_gravity_table_equals_pinocchio_gravity_per_row(name, rows, rng):
 
 
 def test_gravity_table_leaves_fork_usable(panda, rng):
-    """One thread, no OpenMP pool: a process forked afterwards runs Pinocchio and returns
-    (a worker pool of rneaInParallel makes such a child hang)."""
+    """No OpenMP worker pool is left behind: a process forked afterwards runs Pinocchio
+    and returns (after rneaInParallel on 2 threads such a child hangs)."""
     import multiprocessing as mp
 
     gravity_table(panda.model, rng.uniform(-1, 1, (20, panda.nv)))

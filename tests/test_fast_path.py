@@ -246,3 +246,65 @@ def test_address_table_refuses_a_layout_the_kernel_would_misread():
         _address(m + np.eye(3)[:, ::-1], "M", np.float64, (3, 3), "F")
     with pytest.raises(RuntimeError, match="expected float64"):
         _address(np.zeros(4, dtype=np.float32), "g", np.float64, (4,), "C")
+
+
+def test_a_load_that_reallocates_the_model_buffers_is_stopped(panda):
+    """The compiled step reads data.M/C/g by address: a load that replaces those arrays
+    stops the run at once, naming the cause, instead of letting the kernel read freed
+    memory (the Python path has no such constraint and runs it)."""
+
+    class Reallocating(JointTorque):
+        def joint_torque(self, arm, q, t):
+            n = arm.nv  # resizing makes Eigen reallocate
+            arm.data.M = np.zeros((n + 3, n + 3))
+            arm.data.M = np.zeros((n, n))
+            return super().joint_torque(arm, q, t)
+
+    load = Reallocating(np.zeros(panda.nv), t_start=0.005)
+    with pytest.raises(RuntimeError, match=r"reallocated during the run \(by a load.*t = 0.0050"):
+        _run(panda, True, 0.02, loads=[load], observers=[])
+    assert not fp.fast._BUFFERS  # nothing left registered
+    panda.data = panda.model.createData()
+    slow = _run(panda, False, 0.02, loads=[Reallocating(np.zeros(panda.nv))], observers=[])
+    assert np.isfinite(slow.q).all()
+    panda.data = panda.model.createData()
+
+
+@pytest.mark.slow
+def test_kernels_stay_in_bounds_under_numba_boundscheck(tmp_path):
+    """NUMBA_BOUNDSCHECK=1 (fresh cache): every index of the compiled loop and of the
+    Python path's kernels is checked on rigid/flexible plants with and without a
+    friction state; both paths still agree."""
+    script = textwrap.dedent(
+        """
+        import numpy as np, fjr_pin as fp
+        from fjr_pin import CoulombViscous, LuGre
+        arm = fp.RobotArm.from_name("planar_2r")
+        plants = [
+            fp.FlexibleJointPlant(arm, fp.FlexibleJoints(2e3, 0.05)),
+            fp.FlexibleJointPlant(arm, fp.FlexibleJoints(2e3, 0.05, friction=LuGre())),
+            fp.RigidPlant(arm, friction=CoulombViscous(0.5, 0.1)),
+        ]
+        for plant in plants:
+            ctl = fp.MotorPD(50.0, 5.0, [0.3, -0.2]) if plant.flexible else fp.JointPDGravity(
+                50.0, 5.0, [0.3, -0.2])
+            runs = [fp.simulate(plant, ctl, 0.05, compiled=c) for c in (True, False)]
+            assert runs[0].meta["compiled"] and not runs[1].meta["compiled"]
+            for key in runs[0].signals:
+                np.testing.assert_allclose(runs[0][key], runs[1][key], atol=1e-12, err_msg=key)
+        print("ok")
+        """
+    )
+    env = dict(
+        os.environ,
+        NUMBA_BOUNDSCHECK="1",
+        NUMBA_CACHE_DIR=str(tmp_path / "numba"),
+        FJR_PIN_CACHE_DIR=str(tmp_path / "fjr"),
+    )
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    out = subprocess.run(
+        [sys.executable, "-c", script], env=env, cwd=root, timeout=600, capture_output=True,
+        text=True,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.strip().endswith("ok")
