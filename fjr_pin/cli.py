@@ -166,6 +166,9 @@ def info_lines(arm: RobotArm, q: np.ndarray | None = None) -> list[str]:
     )
     out.append("")
 
+    # round-off (e.g. 1e-17 for a joint whose axis is vertical) is shown as 0
+    g = np.where(np.abs(g) < 1e-12 * max(1.0, float(np.abs(g).max())), 0.0, g)
+    M = np.where(np.abs(M) < 1e-12 * max(1.0, float(np.abs(M).max())), 0.0, M)
     out.append("gravity torque g(q) [N*m]")
     out += _table(["joint", "g"], [[n, _fmt(v)] for n, v in zip(names, g, strict=True)])
     out.append("")
@@ -227,6 +230,47 @@ def _run_parameters(mod) -> dict:
     return {k: p.default for k, p in sig.parameters.items() if k != "progress"}
 
 
+def _param_docs(func) -> dict[str, tuple[str, tuple[str, ...]]]:
+    """name -> (one-line description, choices) from a numpy-style "Parameters" section.
+
+    ``kp, kd : float`` gives both names the same text; a type written as
+    ``{"a", "b"}`` gives the choices.
+    """
+    import inspect
+    import re
+
+    doc = inspect.getdoc(func) or ""
+    lines = doc.splitlines()
+    try:
+        start = next(i for i, ln in enumerate(lines) if ln.strip() == "Parameters") + 2
+    except StopIteration:
+        return {}
+    docs: dict[str, tuple[str, tuple[str, ...]]] = {}
+    names: list[str] = []
+    choices: tuple[str, ...] = ()
+    text: list[str] = []
+
+    def flush():
+        desc = " ".join(text).strip()
+        desc = re.sub(r":\w+:`~?([^`]+)`", r"\1", desc).replace("``", "")
+        for name in names:
+            docs[name] = (desc, choices)
+
+    for ln in lines[start:]:
+        if ln and not ln.startswith(" "):
+            if set(ln.strip()) <= {"-"} or ":" not in ln:  # the next section
+                break
+            flush()
+            head, _, kind = ln.partition(":")
+            names = [n.strip() for n in head.split(",")]
+            choices = tuple(re.findall(r"[\"']([^\"']+)[\"']", kind)) if "{" in kind else ()
+            text = []
+        elif ln.strip():
+            text.append(ln.strip())
+    flush()
+    return docs
+
+
 def _option_type(default):
     if isinstance(default, bool):
         return None
@@ -243,23 +287,33 @@ def _scenario_parser(name: str, mod) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog=f"{PROG} run {name}",
         description=(mod.__doc__ or "").strip().splitlines()[0] if mod.__doc__ else None,
+        epilog="A list value is written with commas (--q0 0.2,0.1); one that starts with a "
+        "minus sign may also be written --q0=-0.5,0.2. Units are SI (rad, s, N*m, N).",
     )
+    docs = _param_docs(mod.run)
     for key, default in _run_parameters(mod).items():
         flag = "--" + key.replace("_", "-")
+        desc, choices = docs.get(key, ("", ()))
+        desc = desc.replace("%", "%%")
         if isinstance(default, bool):
-            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=default)
+            p.add_argument(
+                flag, action=argparse.BooleanOptionalAction, default=default, help=desc or None
+            )
         else:
             shown = (
                 ",".join(f"{v:g}" for v in default)
                 if isinstance(default, (tuple, list))
                 else default
             )
+            shown = "chosen from the robot" if shown == "" else shown
             p.add_argument(
                 flag,
                 type=_option_type(default),
                 default=default,
                 dest=key,
-                help=f"default: {shown}",
+                choices=choices or None,
+                metavar="V1,V2,..." if isinstance(default, (tuple, list)) else None,
+                help=f"{desc} (default: {shown})" if desc else f"default: {shown}",
             )
     p.add_argument("--out", default=None, help=f"output folder (default: ./fjr-out/{name})")
     p.add_argument("--json", action="store_true", help="print only the summary JSON on stdout")
@@ -282,9 +336,35 @@ def add_run_command(subparsers) -> None:
         "`fjr-pin run NAME --help` explains them.",
         add_help=False,
     )
+    p.add_argument("-h", "--help", action="store_true", dest="run_help")
     p.add_argument("name", nargs="?", help="scenario name (see fjr-pin list)")
     p.add_argument("options", nargs=argparse.REMAINDER)
     p.set_defaults(func=run_run)
+
+
+def _join_negative_lists(parser: argparse.ArgumentParser, tokens: Sequence[str]) -> list[str]:
+    """``--q0 -0.5,0.2`` -> ``--q0=-0.5,0.2`` for list-valued options (argparse would
+    take the value for an option flag because it starts with a minus sign)."""
+    import re
+
+    list_flags = {
+        flag
+        for action in parser._actions
+        if action.metavar == "V1,V2,..."
+        for flag in action.option_strings
+    }
+    out: list[str] = []
+    i = 0
+    while i < len(tokens):
+        tok = tokens[i]
+        nxt = tokens[i + 1] if i + 1 < len(tokens) else None
+        if tok in list_flags and nxt is not None and re.match(r"^-\.?\d", nxt):
+            out.append(f"{tok}={nxt}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
 
 
 def add_demo_command(subparsers) -> None:
@@ -308,12 +388,14 @@ def run_run(args: argparse.Namespace) -> int:
 
     sims = _sims()
     names = sims.available_scenarios()
-    if not args.name or args.name in ("-h", "--help"):
+    asked = getattr(args, "run_help", False) or args.name in ("-h", "--help")
+    if not args.name or asked:
         print(
-            f"usage: {PROG} run NAME [options]; NAME is one of: {', '.join(names)}",
-            file=sys.stderr if not args.name else sys.stdout,
+            f"usage: {PROG} run NAME [options] [--out DIR] [--json]; NAME is one of: "
+            f"{', '.join(names)}. `{PROG} run NAME --help` lists NAME's options.",
+            file=sys.stdout if asked else sys.stderr,
         )
-        return EXIT_USAGE if not args.name else 0
+        return 0 if asked else EXIT_USAGE
     if args.name not in names:
         print(
             f"{PROG} run: error: unknown scenario {args.name!r}; expected one of: "
@@ -324,7 +406,7 @@ def run_run(args: argparse.Namespace) -> int:
     mod = sims.load_scenario(args.name)
     parser = _scenario_parser(args.name, mod)
     try:
-        opts = parser.parse_args(args.options)
+        opts = parser.parse_args(_join_negative_lists(parser, args.options))
     except SystemExit as exc:
         return 0 if exc.code in (0, None) else EXIT_USAGE
     params = {k: getattr(opts, k) for k in _run_parameters(mod)}
@@ -346,9 +428,13 @@ def run_run(args: argparse.Namespace) -> int:
     if opts.json:
         print(json.dumps(summary, indent=2, default=str))
         return 0
-    print(f"{args.name}: {getattr(mod, 'SUMMARY', '')}  ({elapsed:.1f} s)")
-    rows = [(k, _fmt(v) if isinstance(v, float) else str(v)) for k, v in summary["metrics"].items()]
-    print("\n".join(_table(("metric", "value"), rows, n_text=1)))
+    print(f"{args.name}: {getattr(mod, 'SUMMARY', '')}  (computed in {elapsed:.1f} s)")
+    units = summary.get("units", {})
+    rows = [
+        (k, _fmt(v) if isinstance(v, float) else str(v), units.get(k, ""))
+        for k, v in summary["metrics"].items()
+    ]
+    print("\n".join(_table(("metric", "value", "unit"), rows, n_text=1)))
     for note in summary.get("notes", []):
         print(f"  note: {note}")
     print(f"wrote {out_dir}/:")

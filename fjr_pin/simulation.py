@@ -122,15 +122,16 @@ def simulate(
         raise ParameterError(f"substeps: expected an integer >= 1, got {substeps!r}.")
     substeps = int(substeps)
     n_steps = int(round(t_final / dt))
+    if n_steps < 1:
+        raise ParameterError(
+            f"t_final = {t_final} s is shorter than one control period dt = {dt} s. "
+            "Fix: t_final >= dt."
+        )
     if abs(n_steps * dt - t_final) > 1e-9 * max(1.0, t_final):
         warnings.warn(
             f"t_final = {t_final} s is not a multiple of dt = {dt} s; the run lasts "
             f"{n_steps} steps = {n_steps * dt:g} s.",
             stacklevel=2,
-        )
-    if n_steps < 1:
-        raise ParameterError(
-            f"t_final = {t_final} s is shorter than one control period dt = {dt} s."
         )
     sensors = sensors or Sensors()
     observers = list(observers)

@@ -22,6 +22,12 @@ def _show(value, limit: int = 80) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def _all_numbers(value) -> bool:
+    """True for an object array whose entries are all real numbers (not text)."""
+    flat = np.asarray(value, dtype=object).ravel()
+    return all(isinstance(v, (int, float, np.number)) and not isinstance(v, bool) for v in flat)
+
+
 def joint_vector(
     value,
     n: int,
@@ -51,11 +57,13 @@ def joint_vector(
     """
     unit_txt = f" [{unit}]" if unit else ""
     try:
+        if np.asarray(value).dtype.kind in "USO" and not _all_numbers(value):
+            raise TypeError  # numpy would parse "200" as 200.0: refuse text
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise ParameterError(
-            f"{name}{unit_txt}: expected a number or a length-{n} array of numbers, "
-            f"got {_show(value)} of type {type(value).__name__}."
+            f"{name}{unit_txt}: expected a number (for every joint) or one number per "
+            f"joint, got {_show(value)} of type {type(value).__name__}."
         ) from None
     if arr.ndim == 0:
         if not broadcast:

@@ -178,3 +178,61 @@ def test_interrupt_during_simulation_leaves_earlier_run_intact(tmp_path, monkeyp
     assert main(["run", "seed-dob", *SHORT_SEED, "--no-playback", "--out", str(out)]) == 130
     after = {p.name: p.read_bytes() for p in out.iterdir()}
     assert after == before
+
+
+# ---------------------------------------------------------------------- help and parsing
+@pytest.mark.parametrize("flag", ["--help", "-h"])
+def test_run_help_lists_the_scenarios(flag, capsys):
+    assert main(["run", flag]) == 0
+    out = capsys.readouterr().out
+    for name in sims.available_scenarios():
+        assert name in out
+
+
+def test_scenario_help_explains_each_option_with_its_unit(capsys):
+    """The option help comes from the run() docstring: meaning and unit, then the default;
+    a documented {"a", "b"} type becomes argparse choices."""
+    assert main(["run", "collision", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "Contact force in world axes [N]. (default: 10,-15,20)" in " ".join(out.split())
+    assert "Duration of each run [s]." in out
+    from fjr_pin.cli import _param_docs
+
+    docs = _param_docs(sims.load_scenario("collision").run)
+    params = [k for k in __import__("inspect").signature(sims.load_scenario("collision").run)
+              .parameters]  # fmt: skip
+    assert set(params) <= set(docs), set(params) - set(docs)  # every option documented
+
+
+def test_param_docs_parses_groups_and_choices():
+    from fjr_pin.cli import _param_docs
+
+    def run(kp=1.0, kd=2.0, method="zoh"):
+        """Doc.
+
+        Parameters
+        ----------
+        kp, kd : float
+            PD gains [N*m/rad], [N*m*s/rad].
+        method : {"zoh", "tustin"}
+            Discretisation of ``Q`` (see :func:`fjr_pin.simulate`).
+
+        Returns
+        -------
+        nothing
+        """
+
+    docs = _param_docs(run)
+    assert docs["kp"] == docs["kd"] == ("PD gains [N*m/rad], [N*m*s/rad].", ())
+    assert docs["method"] == ("Discretisation of Q (see fjr_pin.simulate).", ("zoh", "tustin"))
+    assert "nothing" not in str(docs)
+
+
+def test_a_list_value_may_start_with_a_minus_sign(tmp_path):
+    """--q0 -0.5,0.2 (no '=') is the list, not an unknown flag."""
+    out = tmp_path / "neg"
+    code = main(["run", "seed-dob", "--t-final", "0.2", "--q0", "-0.5,0.2", "--json"]
+                + ["--no-playback", "--out", str(out)])  # fmt: skip
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["parameters"]["q0"] == [-0.5, 0.2]

@@ -283,3 +283,10 @@ def test_reprs_are_compact_and_exact():
     assert "center=[0.1, -1.5707963267948966, 0.0]" in text
     assert "amplitude=[0.2]*3" in text and "kp=[100.0, 200.0, 300.0]" in text
     assert text.startswith("MotorPD(") and "feedforward='tomei'" in text
+
+
+@pytest.mark.parametrize("kp", ["200", ["1", "2"], "abc"])
+def test_gains_given_as_text_are_refused(kp):
+    """numpy would read "200" as 200.0; a gain typed as text is a mistake to report."""
+    with pytest.raises(ParameterError, match=r"kp \[N\*m/rad\]: expected a number .* of type"):
+        MotorPD(kp, 1.0, [0.1])

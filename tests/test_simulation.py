@@ -557,3 +557,12 @@ def test_t_final_not_a_multiple_of_dt_warns(small_fjr):
     with pytest.warns(UserWarning, match="not a multiple of dt"):
         r = fp.simulate(small_fjr, ctl, 0.0105)
     assert len(r.t) == round(0.0105 / 1e-3) + 1  # the rounded number of steps, plus t = 0
+
+
+def test_a_run_shorter_than_one_period_is_refused_without_a_warning(pendulum):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ParameterError, match="shorter than one control period"):
+            fp.simulate(fp.RigidPlant(pendulum), fp.JointPDGravity(1.0, 1.0, [0.0]), 0.001, 0.01)
