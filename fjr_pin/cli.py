@@ -444,12 +444,254 @@ def run_run(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- sweep
+def add_sweep_command(subparsers) -> None:
+    """Register ``fjr-pin sweep NAME --vary OPT=V1,V2,... [--workers N] [options]``."""
+    p = subparsers.add_parser(
+        "sweep",
+        help="run a scenario over a grid of option values in parallel; a metrics table",
+        description="Run scenario NAME for every combination of the --vary values "
+        "(in worker processes) and tabulate its metrics; writes sweep.json, sweep.csv "
+        "and sweep.png. Other scenario options are fixed for every run.",
+        add_help=False,
+    )
+    p.add_argument("-h", "--help", action="store_true", dest="run_help")
+    p.add_argument("name", nargs="?", help="scenario name (see fjr-pin list)")
+    p.add_argument("options", nargs=argparse.REMAINDER)
+    p.set_defaults(func=run_sweep)
+
+
+def _sweep_parser(name: str, mod) -> argparse.ArgumentParser:
+    p = _scenario_parser(name, mod)
+    p.prog = f"{PROG} sweep {name}"
+    p.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="OPTION=V1,V2,...",
+        help="an option and its values, e.g. --vary kp=20,50,100 (repeat for a grid)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes (default: one per CPU, at most one per run)",
+    )
+    return p
+
+
+def _parse_vary(items: Sequence[str], mod) -> dict[str, list]:
+    """``["kp=1,2", "kd=0.1"]`` -> ``{"kp": [1.0, 2.0], "kd": [0.1]}`` typed like run()'s defaults."""
+    params = _run_parameters(mod)
+    axes: dict[str, list] = {}
+    for item in items:
+        key, sep, values = item.partition("=")
+        key = key.strip().lstrip("-").replace("-", "_")
+        if not sep or not values.strip():
+            raise ParameterError(
+                f"--vary {item!r}: expected OPTION=V1,V2,..., e.g. --vary kp=20,50."
+            )
+        if key not in params:
+            opts = ", ".join(k.replace("_", "-") for k in params)
+            raise ParameterError(f"--vary: unknown option {key!r}; expected one of: {opts}.")
+        default = params[key]
+        if isinstance(default, (tuple, list, bool)):
+            raise ParameterError(
+                f"--vary {key}: only number and text options can be varied ({key} is a "
+                f"{'list' if not isinstance(default, bool) else 'switch'}); run the variants "
+                "one by one with fjr-pin run."
+            )
+        kind = _option_type(default)
+        try:
+            axes[key] = [kind(v.strip()) for v in values.split(",") if v.strip()]
+        except ValueError:
+            raise ParameterError(
+                f"--vary {key}: expected {kind.__name__} values, got {values!r}."
+            ) from None
+    if not axes:
+        raise ParameterError("sweep: give at least one --vary OPTION=V1,V2,... .")
+    return axes
+
+
+def _sweep_point(mod, fixed: dict, point: dict) -> dict:
+    """One run of a sweep: the scenario's metrics (JSON-safe) and units."""
+    from sims._common import json_safe
+
+    out = mod.run(**fixed, **point)
+    return {"metrics": json_safe(out.metrics), "units": dict(getattr(out, "units", {}) or {})}
+
+
+def run_sweep(args: argparse.Namespace) -> int:
+    """Handler of ``fjr-pin sweep``."""
+    import json
+    import time
+    from pathlib import Path
+
+    from .files import write_json, write_text
+    from .sweep import PointError, grid, sweep
+
+    sims = _sims()
+    names = sims.available_scenarios()
+    if not args.name or args.run_help or args.name in ("-h", "--help"):
+        asked = bool(args.name) or args.run_help
+        print(
+            f"usage: {PROG} sweep NAME --vary OPTION=V1,V2,... [--vary ...] [--workers N] "
+            f"[scenario options]; NAME is one of: {', '.join(names)}",
+            file=sys.stdout if asked else sys.stderr,
+        )
+        return 0 if asked else EXIT_USAGE
+    if args.name not in names:
+        print(
+            f"{PROG} sweep: error: unknown scenario {args.name!r}; expected one of: "
+            f"{', '.join(names)}",
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    mod = sims.load_scenario(args.name)
+    parser = _sweep_parser(args.name, mod)
+    try:
+        opts = parser.parse_args(_join_negative_lists(parser, args.options))
+    except SystemExit as exc:
+        return 0 if exc.code in (0, None) else EXIT_USAGE
+    axes = _parse_vary(opts.vary, mod)
+    fixed = {k: getattr(opts, k) for k in _run_parameters(mod) if k not in axes}
+    if "progress" in __import__("inspect").signature(mod.run).parameters:
+        fixed["progress"] = False
+    points = grid(**axes)
+    out_dir = Path(opts.out) if opts.out else Path("fjr-out") / f"{args.name}-sweep"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    try:
+        results = sweep(
+            lambda **pt: _sweep_point(mod, fixed, pt),
+            points,
+            workers=opts.workers,
+            errors="record",
+            progress=sys.stderr.isatty() if opts.progress is None else opts.progress,
+        )
+    except KeyboardInterrupt:
+        print(f"\n{PROG} sweep {args.name}: interrupted; nothing written.", file=sys.stderr)
+        return 130
+    elapsed = time.perf_counter() - t0
+    from sims._common import json_safe
+
+    units: dict[str, str] = {}
+    metric_keys: list[str] = []
+    rows = []
+    for pt, res in zip(points, results, strict=True):
+        if isinstance(res, PointError):
+            rows.append({"parameters": pt, "error": f"{res.type}: {res.message}"})
+            continue
+        units.update(res["units"])
+        metric_keys += [k for k in res["metrics"] if k not in metric_keys]
+        rows.append({"parameters": pt, "metrics": res["metrics"]})
+    summary = {
+        "scenario": args.name,
+        "vary": axes,
+        "fixed": json_safe(fixed),
+        "runs": rows,
+        "units": units,
+        "elapsed_s": round(elapsed, 3),
+    }
+    write_json(out_dir / "sweep.json", summary)
+    header = [*axes, *metric_keys, "error"]
+    lines = [",".join(header)]
+    for r in rows:
+        m = r.get("metrics", {})
+        cells = [str(r["parameters"][k]) for k in axes]
+        cells += ["" if m.get(k) is None else str(m.get(k)) for k in metric_keys]
+        cells.append('"' + r["error"].replace('"', "'") + '"' if "error" in r else "")
+        lines.append(",".join(cells))
+    write_text(out_dir / "sweep.csv", "\n".join(lines) + "\n")
+    plotted = _sweep_plot(out_dir / "sweep.png", axes, rows, metric_keys, units)
+    if opts.json:
+        print(json.dumps(summary, indent=2, default=str))
+        return 0
+    print(f"{args.name} sweep: {len(points)} runs in {elapsed:.1f} s")
+    labels = [", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                        for k, v in r["parameters"].items()) for r in rows]  # fmt: skip
+    table = []
+    for key in metric_keys:
+        cells = []
+        for r in rows:
+            v = r.get("metrics", {}).get(key, "error" if "error" in r else "")
+            cells.append(_fmt(v) if isinstance(v, float) else str(v))
+        table.append([key, units.get(key, ""), *cells])
+    print("\n".join(_table(["metric", "unit", *labels], table, n_text=2)))
+    for r, label in zip(rows, labels, strict=True):
+        if "error" in r:
+            print(f"  {label}: {r['error']}")
+    print(f"wrote {out_dir}/: sweep.json, sweep.csv" + (", sweep.png" if plotted else ""))
+    return 0
+
+
+def _sweep_plot(path, axes: dict, rows: list, metric_keys: list, units: dict) -> bool:
+    """Each numeric metric against the first varied option (one line per setting of
+    the others); False when there is nothing to draw."""
+    first = next(iter(axes))
+    xs = axes[first]
+    if len(xs) < 2 or not all(isinstance(x, (int, float)) for x in xs):
+        return False
+    numeric = [
+        k
+        for k in metric_keys
+        if any(isinstance(r.get("metrics", {}).get(k), (int, float))
+               and not isinstance(r.get("metrics", {}).get(k), bool) for r in rows)
+    ][:6]  # fmt: skip
+    if not numeric:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .files import atomic_open
+
+    others = [k for k in axes if k != first]
+    groups: dict[tuple, list] = {}
+    for r in rows:
+        groups.setdefault(tuple(r["parameters"][k] for k in others), []).append(r)
+    ncol = min(3, len(numeric))
+    nrow = -(-len(numeric) // ncol)
+    fig, axs = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.2 * nrow), squeeze=False)
+    positive_x = all(x > 0 for x in xs)
+    for ax, key in zip(axs.flat, numeric, strict=False):
+        for setting, members in groups.items():
+            pts = [(r["parameters"][first], r.get("metrics", {}).get(key)) for r in members]
+            pts = [(x, y) for x, y in pts if isinstance(y, (int, float))]
+            if not pts:
+                continue
+            label = ", ".join(f"{k}={v}" for k, v in zip(others, setting, strict=True)) or None
+            ax.plot(*zip(*pts, strict=True), "o-", label=label)
+        if positive_x and max(xs) / min(xs) >= 10:
+            ax.set_xscale("log")
+        ys = [r.get("metrics", {}).get(key) for r in rows]
+        ys = [y for y in ys if isinstance(y, (int, float)) and y > 0]
+        if ys and len(ys) == len(rows) and max(ys) / min(ys) >= 100:
+            ax.set_yscale("log")
+        unit = units.get(key, "")
+        ax.set_title(key, fontsize=9)
+        ax.set_xlabel(first)
+        ax.set_ylabel(f"[{unit}]" if unit else "")
+        ax.grid(True, alpha=0.3)
+        if others:
+            ax.legend(fontsize=7)
+    for ax in list(axs.flat)[len(numeric) :]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+    plt.close(fig)
+    return True
+
+
 # ---------------------------------------------------------------------- main
 #: The subcommands, one registration function each (see the module docstring).
 COMMANDS: tuple[Callable[..., None], ...] = (
     add_info_command,
     add_list_command,
     add_run_command,
+    add_sweep_command,
     add_demo_command,
 )
 

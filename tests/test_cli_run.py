@@ -236,3 +236,38 @@ def test_a_list_value_may_start_with_a_minus_sign(tmp_path):
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["parameters"]["q0"] == [-0.5, 0.2]
+
+
+# ---------------------------------------------------------------------- sweep
+def test_sweep_runs_the_grid_in_workers_like_single_runs(tmp_path, capsys):
+    """fjr-pin sweep: every grid point's metrics are those of the same scenario run in
+    this process; files written; a refused setting is recorded, not fatal."""
+    out = tmp_path / "sw"
+    code = main(["sweep", "tomei-pd", "--vary", "kp=-5,100,300", "--vary", "stiffness=5000,20000"]
+                + ["--t-final", "1", "--workers", "2", "--json", "--out", str(out)])  # fmt: skip
+    assert code == 0
+    summary = _strict_json(capsys.readouterr().out)
+    assert summary == _strict_json((out / "sweep.json").read_text())
+    runs = summary["runs"]
+    assert [r["parameters"] for r in runs] == [
+        {"kp": kp, "stiffness": k} for kp in (-5.0, 100.0, 300.0) for k in (5000.0, 20000.0)
+    ]
+    assert "error" in runs[0] and "kp" in runs[0]["error"] and "ParameterError" in runs[0]["error"]
+    mod = sims.load_scenario("tomei-pd")
+    for r in runs[2:5:2]:
+        direct = mod.run(t_final=1.0, **r["parameters"]).metrics
+        for key, value in direct.items():
+            assert r["metrics"][key] == pytest.approx(value, rel=0, abs=0), key
+    csv = (out / "sweep.csv").read_text().splitlines()
+    assert csv[0].startswith("kp,stiffness,") and len(csv) == 1 + len(runs)
+    assert (out / "sweep.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    "vary, message",
+    [("kq=1", "unknown option 'kq'"), ("q0=1", "unknown option"), ("kp=a,b", "float values"),
+     ("kp", "OPTION=V1,V2")],
+)  # fmt: skip
+def test_sweep_refuses_bad_vary(vary, message, capsys):
+    assert main(["sweep", "tomei-pd", "--vary", vary]) == 2
+    assert message in capsys.readouterr().err
