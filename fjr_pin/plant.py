@@ -287,13 +287,18 @@ class _PlantBase:
         L = self.layout
         v_kick = x_new[L["dq"]]
         p = terms.M @ v_kick  # the momentum after the kick (fast_step solved M v = p)
-        q_new = x_new[L["q"]]
+        q_new = np.ascontiguousarray(x_new[L["q"]])
+        model, data = self.arm.model, self.arm.data
+        n = self.nv
+        zero, v_new, factor = np.zeros(n), np.empty(n), np.empty((n, n))
+        scale = tol * (1.0 + float(np.max(np.abs(q))))
         for _ in range(max_iterations):
-            v_new = sla.solve(self.arm.mass_matrix(q_new), p, assume_a="pos", check_finite=False)
+            # M(q⁺) v⁺ = p by the compiled Cholesky solve (the loop's own, no scipy overhead)
+            spd_solve_into(pin.crba(model, data, q_new), zero, p, v_new, factor)
             q_next = q + h * v_new
             change = float(np.max(np.abs(q_next - q_new)))
             q_new = q_next
-            if change <= tol * (1.0 + float(np.max(np.abs(q)))):
+            if change <= scale:
                 break
         x_new[L["q"]] = q_new
         x_new[L["dq"]] = (q_new - q) / h
