@@ -719,9 +719,11 @@ def _overlay_html(title: str, arrows: list[_Arrow], scale: float) -> str:
     parts = [f'<div class="title">{html.escape(title)}</div>', '<div id="fjr-time">loading…</div>']
     if arrows:
         for a in arrows:
+            # "applied" -> "applied force"; a name that already says it is kept as is
+            label = a.name if a.name.lower().rstrip().endswith("force") else f"{a.name} force"
             parts.append(
                 f'<div><span class="swatch" style="background:#{a.color:06x}"></span>'
-                f"{html.escape(a.name)} force</div>"
+                f"{html.escape(label)}</div>"
             )
         parts.append(f"<div>arrow scale {1000 * scale:.3g} mm/N</div>")
     return '<div id="fjr-overlay">' + "".join(parts) + "</div>"

@@ -36,7 +36,11 @@ class ScenarioOutput:
     forces : callable(output) -> list, optional
         Force arrows for playback (see :func:`fjr_pin.playback.export_html`).
     notes : list[str]
-        Lines a person should read with the numbers (what they mean, caveats).
+        Lines a person should read with the numbers (what they mean, caveats); lines
+        that state a result are built from the metrics of this run.
+    units : dict[str, str]
+        Unit of every metric (``"rad"``, ``"s"``, ``"N*m"``, ``"N"``, ``"dB"``; ``""``
+        for counts, booleans, names and ratios), written to summary.json as ``"units"``.
     """
 
     name: str
@@ -48,6 +52,124 @@ class ScenarioOutput:
     plot: Callable | None = None
     forces: Callable | None = None
     notes: list[str] = field(default_factory=list)
+    units: dict[str, str] = field(default_factory=dict)
+
+    def missing_units(self) -> list[str]:
+        """Metric names without an entry in :attr:`units` (empty when complete)."""
+        return [k for k in self.metrics if k not in self.units]
+
+
+def round_sig(x: float, digits: int = 12) -> float:
+    """``x`` rounded to ``digits`` significant digits (e.g. a time that is k·dt by
+    construction, 0.006000000000000005 -> 0.006); non-finite values unchanged."""
+    x = float(x)
+    if not np.isfinite(x) or x == 0.0:
+        return x
+    return float(f"{x:.{digits - 1}e}")
+
+
+def plural(n: int, word: str) -> str:
+    """``"1 slip"``, ``"3 slips"``."""
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+def position_limits(arm: RobotArm) -> tuple[np.ndarray, np.ndarray]:
+    """Joint limits [rad], with a degenerate range (lower >= upper, e.g. a URDF that
+    writes ``lower=0 upper=0`` for "no limit") taken as unlimited (±inf)."""
+    lo = np.array(arm.lower_limits, dtype=float)
+    hi = np.array(arm.upper_limits, dtype=float)
+    none = ~(hi > lo)
+    lo[none], hi[none] = -np.inf, np.inf
+    return lo, hi
+
+
+def gravity_stiffness(arm: RobotArm, q, h: float = 1e-6) -> np.ndarray:
+    """∂g/∂q at ``q`` (symmetric part, central differences) [N·m/rad]."""
+    q = np.asarray(q, dtype=float)
+    cols = [
+        (arm.gravity_torque(q + h * e) - arm.gravity_torque(q - h * e)) / (2 * h)
+        for e in np.eye(arm.nv)
+    ]
+    G = np.array(cols).T
+    return 0.5 * (G + G.T)
+
+
+def motor_pd_stability_margin(arm: RobotArm, q_des, stiffness, kp) -> float:
+    """Smallest eigenvalue of ∂g/∂q(q_d) + (K⁻¹ + K_p⁻¹)⁻¹ [N·m/rad] (eq. 22 at rest).
+
+    The potential of motor PD + g(q_d) on an elastic arm, U_g(q) + ½(θ − q)ᵀK(θ − q) +
+    ½(θ − θ_d)ᵀK_p(θ − θ_d) − g(q_d)ᵀθ, has its Hessian in θ eliminated to ∂g/∂q +
+    the spring and the PD in series; the target is a (local) minimum, i.e. the arm can
+    settle there, only if this is > 0. Negative: the gravity stiffness beats the PD
+    (raise kp).
+    """
+    K = np.broadcast_to(np.asarray(stiffness, dtype=float), (arm.nv,))
+    P = np.broadcast_to(np.asarray(kp, dtype=float), (arm.nv,))
+    series = np.diag(1.0 / (1.0 / K + 1.0 / P))
+    return float(np.linalg.eigvalsh(gravity_stiffness(arm, q_des) + series).min())
+
+
+def kp_for_stability(arm: RobotArm, q_des, stiffness, kp) -> float:
+    """The smallest uniform kp [N·m/rad] with a positive :func:`motor_pd_stability_margin`
+    (x 1.5 for margin), or ``kp`` if it already has one; inf if the springs are too soft."""
+    if motor_pd_stability_margin(arm, q_des, stiffness, kp) > 0:
+        return float(kp)
+    K = float(np.min(stiffness))
+    need = -float(np.linalg.eigvalsh(gravity_stiffness(arm, q_des)).min())
+    if need >= K:
+        return float("inf")
+    return float(1.5 / (1.0 / need - 1.0 / K))
+
+
+def figure_grid(n: int, title: str, width: float = 8.0):
+    """A figure with one subplot per joint (1 column up to 4, else 2), shared time axis."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    cols = 1 if n <= 4 else 2
+    rows = int(np.ceil(n / cols))
+    fig, axes = plt.subplots(
+        rows,
+        cols,
+        figsize=(width + (1.5 if cols == 2 else 0), 1.9 * rows + 1.6),
+        sharex=True,
+        squeeze=False,
+    )
+    fig.suptitle(title, fontsize=12, fontweight="bold")
+    flat = axes.ravel()
+    for ax in flat[n:]:
+        ax.set_visible(False)
+    for col in axes.T:
+        visible = [ax for ax in col if ax.get_visible()]
+        if visible:
+            visible[-1].set_xlabel("time [s]")
+            visible[-1].xaxis.set_tick_params(labelbottom=True)
+    return fig, flat[:n]
+
+
+def save_with_legend_below(fig, axes, path, ncol: int = 3) -> Path:
+    """Save ``fig`` as PNG with one legend for all subplots under the plots (covers no curve)."""
+    import matplotlib.pyplot as plt
+
+    from fjr_pin.files import atomic_open
+
+    handles, labels = [], []
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    rows = int(np.ceil(len(labels) / ncol))
+    bottom = (0.2 * rows + 0.12) / fig.get_figheight()  # legend rows of ~0.2 in
+    fig.tight_layout(rect=(0, bottom, 1, 1))
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
+    path = Path(path)
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+    plt.close(fig)
+    return path
 
 
 def final_error(result: SimResult, q_des, window: float = 0.0) -> float:
@@ -71,9 +193,9 @@ def settling_time(result: SimResult, q_des, tol: float) -> float:
     err = np.linalg.norm(result.q - np.asarray(q_des, dtype=float), axis=1)
     outside = np.nonzero(err >= tol)[0]
     if len(outside) == 0:
-        return float(result.t[0])
+        return round_sig(result.t[0])
     last = outside[-1]
-    return float(result.t[last + 1]) if last + 1 < len(result.t) else float("inf")
+    return round_sig(result.t[last + 1]) if last + 1 < len(result.t) else float("inf")
 
 
 def stable_substeps(plant, x0, dt: float, limit: float = 1.5) -> int:
@@ -89,7 +211,7 @@ def stable_substeps(plant, x0, dt: float, limit: float = 1.5) -> int:
 
 def clipped_target(arm: RobotArm, offset, margin: float = 0.05) -> np.ndarray:
     """q_d = home + offset, clipped ``margin`` inside the joint limits [rad]."""
-    lo, hi = arm.lower_limits, arm.upper_limits
+    lo, hi = position_limits(arm)
     return np.clip(arm.home() + np.asarray(offset, dtype=float), lo + margin, hi - margin)
 
 
@@ -125,6 +247,7 @@ def write_run(
         "scenario": out.name,
         "complete": False,
         "metrics": json_safe(out.metrics),
+        "units": {k: out.units.get(k, "") for k in out.metrics},
         "parameters": json_safe(out.params),
         "notes": out.notes,
         "files": files,

@@ -36,7 +36,15 @@ from observers import (
     joint_links,
 )
 
-from ._common import ScenarioOutput, stable_substeps
+from ._common import (
+    ScenarioOutput,
+    figure_grid,
+    plural,
+    position_limits,
+    round_sig,
+    save_with_legend_below,
+    stable_substeps,
+)
 
 NAME = "collision"
 SUMMARY = "momentum residual (eqs. 34-40): detect, isolate and identify a force on a moving FJR"
@@ -46,6 +54,26 @@ SUMMARY = "momentum residual (eqs. 34-40): detect, isolate and identify a force 
 NOISE = {"q": 1e-5, "dq": 1e-3, "theta": 1e-5, "dtheta": 1e-3, "tau_j": 0.01}
 #: Lower bound of a threshold [N·m] (a joint with a round-off residual still needs one).
 THRESHOLD_FLOOR = 1e-3
+
+UNITS = {
+    "detection_delay_s": "s",
+    "isolated_link": "",
+    "contact_link": "",
+    "isolated_correctly": "",
+    "force_estimate_rel_error": "",
+    "false_alarms": "",
+    "residual_peak": "N*m",
+    "no_contact_residual_peak": "N*m",
+    "force_estimate_norm": "N",
+    "force_applied_norm": "N",
+    "events": "",
+    "events_during_contact": "",
+    "release_allowance_s": "s",
+    "force_identifiable": "",
+    "contact_jacobian_cond": "",
+    "tracking_error_max": "rad",
+    "contact_joint_index": "",
+}
 
 
 def run(
@@ -152,7 +180,7 @@ def run(
         arm, fp.FlexibleJoints(stiffness, motor_inertia, 0.0, friction=fr)
     )
     home = arm.home()
-    lo, hi = arm.lower_limits, arm.upper_limits
+    lo, hi = position_limits(arm)
     amp = np.minimum(amplitude, np.maximum(0.0, np.minimum(hi - home, home - lo) - 0.05))
     phase = np.arange(arm.nv) * np.pi / 4
     traj = fp.Sine(home, amp, frequency, phase)
@@ -222,7 +250,8 @@ def run(
     F_hat = res["cd.F_hat"][settled].mean(axis=0) if settled.any() else np.full(3, np.nan)
     applied = np.array([load.wrench(t)[:3] for t in res.t[settled]]).mean(axis=0)
     metrics = {
-        "detection_delay_s": float(first.t_detect - t_contact) if first else float("inf"),
+        # k·dt − t_contact: rounded so that 1.006 − 1.0 prints as 0.006
+        "detection_delay_s": round_sig(first.t_detect - t_contact) if first else float("inf"),
         "isolated_link": first.link if first else "",
         "contact_link": link,
         # right when it names the joint that moves the contact link (a link fixed to
@@ -238,7 +267,7 @@ def run(
         "force_applied_norm": float(np.linalg.norm(applied)),
         "events": len(events),
         "events_during_contact": len(in_window),
-        "release_allowance_s": allowance,
+        "release_allowance_s": round_sig(allowance),
         "force_identifiable": identifiable,
         "contact_jacobian_cond": float(np.median(res["cd.cond"][settled]))
         if settled.any()
@@ -278,6 +307,7 @@ def run(
             event_times=[[e.t_detect, e.t_release] for e in events],
         ),
     )
+    units = {k: UNITS[k] for k in metrics}
     notes = [
         "detection_delay_s = first threshold crossing - contact start; isolated_link = the link "
         "of the last joint over threshold; force_estimate_rel_error = ||mean F_hat - F|| / ||F|| "
@@ -296,35 +326,52 @@ def run(
         "arm, which feels only the in-plane part of F)",
     ]
 
+    notes += _result_notes(metrics, in_window, false, t_end)
+
     def forces(out):
         r = out.results["contact"]
         applied_series = np.array([load.wrench(t)[:3] for t in r.t])
         return [
             fp.ForceArrow(
-                "applied force", link, P, applied_series, color=0xD62828, radius=0.012, opacity=0.45
+                "applied", link, P, applied_series, color=0xD62828, radius=0.012, opacity=0.45
             ),
-            fp.ForceArrow("estimated force", link, P, r["cd.F_hat"], color=0x1D70B8),
+            fp.ForceArrow("estimated", link, P, r["cd.F_hat"], color=0x1D70B8),
         ]
 
     def plot(out, folder):
         from fjr_pin import plots
 
         r = out.results["contact"]
-        td = [e.t_detect for e in events]
-        paths = [
-            plots.residuals(
-                r,
-                "mo.r",
-                folder / "residuals.png",
-                thresholds=thresholds,
-                window=(t_contact, t_end),
-                detections=td,
-                title=(
-                    f"{arm.name}: momentum residual r vs true τ_ext (force on {link}), "
-                    f"K_O = {observer_gain:g} 1/s"
-                ),
-            )
-        ]
+        fig, axes = figure_grid(
+            arm.nv,
+            f"{arm.name}: momentum residual r vs true τ_ext (force on {link}), "
+            f"K_O = {observer_gain:g} 1/s",
+        )
+        t_allow = t_end + allowance
+        names = r.meta.get("joint_names", [])
+        for i, ax in enumerate(axes):
+            ax.plot(r.t, r.tau_ext[:, i], color="k", lw=2.2, alpha=0.35, label="true τ_ext")
+            ax.plot(r.t, r["mo.r"][:, i], color="tab:blue", lw=1.2, label="residual r")
+            for sign in (1, -1):
+                ax.axhline(
+                    sign * thresholds[i], color="tab:red", ls="--", lw=0.9, label="threshold"
+                )
+            ax.axvspan(t_contact, t_end, color="tab:orange", alpha=0.12, lw=0, label="contact")
+            for k, e in enumerate(in_window):
+                ax.axvline(
+                    e.t_detect,
+                    color="tab:green",
+                    lw=1.0,
+                    ls="-" if k == 0 else "--",
+                    label="detected" if k == 0 else "re-trigger (same contact)",
+                )
+            for e in false:
+                ax.axvline(e.t_detect, color="tab:purple", lw=1.0, label="false alarm")
+            ax.axvline(t_allow, color="0.3", ls=":", lw=1.0, label="end of release allowance")
+            name = names[i] if i < len(names) else f"joint {i + 1}"
+            ax.set_ylabel(f"{name}\n[N·m]", fontsize=8)
+            ax.grid(alpha=0.3)
+        paths = [save_with_legend_below(fig, axes, folder / "residuals.png", ncol=4)]
         t = r.t
         est = r["cd.F_hat"]
         app = np.array([load.wrench(tt)[:3] for tt in t])
@@ -352,5 +399,52 @@ def run(
 
     results = {"contact": res, "no_contact": calib}
     return ScenarioOutput(
-        NAME, results, metrics, params, arm, "contact", plot=plot, forces=forces, notes=notes
+        NAME,
+        results,
+        metrics,
+        params,
+        arm,
+        "contact",
+        plot=plot,
+        forces=forces,
+        notes=notes,
+        units=units,
     )
+
+
+def _result_notes(m: dict, in_window, false, t_end: float) -> list[str]:
+    """What this run shows, from its metrics (warnings where it fails)."""
+    notes = []
+    if not np.isfinite(m["detection_delay_s"]):
+        return [
+            "WARNING: the contact was not detected (no residual over its threshold "
+            "during the contact): a larger force, a smaller --margin or less --noise"
+        ]
+    line = (
+        f"result: detected {1e3 * m['detection_delay_s']:.3g} ms after the contact began, "
+        f"isolated to {m['isolated_link']} "
+        + (
+            "(right)"
+            if m["isolated_correctly"]
+            else f"(WRONG: the force is on {m['contact_link']})"
+        )
+    )
+    if m["force_identifiable"]:
+        line += f", force identified within {100 * m['force_estimate_rel_error']:.2g} %"
+    else:
+        line += ", force not identifiable here (contact Jacobian rank < 3)"
+    notes.append(line)
+    extra = len(in_window) - 1
+    if extra > 0:
+        notes.append(
+            f"{plural(extra, 're-trigger')} of the decaying residual after the first detection "
+            "(within the release allowance: the same contact, not false alarms)"
+        )
+    if false:
+        times = ", ".join(f"{e.t_detect:.3g}" for e in false)
+        notes.append(
+            f"WARNING: {plural(len(false), 'false alarm')} (detections at {times} s, outside the "
+            f"contact and its release allowance ending at {t_end + m['release_allowance_s']:.3g} s):"
+            " a larger --margin"
+        )
+    return notes

@@ -67,6 +67,8 @@ HARMONICS = (1, 2, 4, 8, 14, 25, 45, 80, 130, 190)
 FILTERS = {"lpf": "LPF 1/(τs+1)", "q31": "3-1 binomial (eq. 9)"}
 #: Delay of the DOB path per Q discretisation, in control periods (module doc).
 DOB_DELAY = {"tustin": 1.0, "zoh": 0.5, "backward_euler": 1.0}
+#: Mismatch [dB] under which measured and analytic |y/d| are said to agree.
+MATCH_DB = 1.0
 
 
 def closed_loop_gain(num, den, J, Jn, kp, kd, omega, hold=0.0, dob_delay=None) -> np.ndarray:
@@ -218,6 +220,7 @@ def run(
         ),
         **metrics,
     }
+    units = {k: "dB" for k in metrics}
     w_dense = np.logspace(np.log10(omegas[0] / 1.5), np.log10(omegas[-1] * 1.5), 300)
     params = dict(
         taus=list(taus),
@@ -240,9 +243,35 @@ def run(
         "max_mismatch_db_continuous uses the continuous eq. (6)",
         "eq. (6) as printed in the report gives the d-path as P_n(1-Q)/X_Q; for a torque "
         "disturbance it is P P_n (1-Q)/X_Q (the factor P was dropped)",
-        "the continuous formula misses those delays: where 1-Q is small (low frequency, the "
-        "3-1 filter's 1-Q ~ 3 tau^2 s^2, small tau) the delay's omega*h dominates 1 - e^{-sh} Q",
     ]
+    worst = metrics["max_mismatch_db"]
+    worst_c = metrics["max_mismatch_db_continuous"]
+    if worst <= MATCH_DB:
+        notes.append(
+            f"the sampled-loop eq. (6) matches the simulation within {worst:.2g} dB at every "
+            "frequency, filter and tau"
+        )
+    else:
+        notes.append(
+            f"WARNING: the sampled-loop eq. (6) is off by up to {worst:.2g} dB (> {MATCH_DB:g} "
+            "dB): e.g. a filter discretisation whose warping is not a delay (backward_euler), "
+            "a tau close to dt, or a transient not yet gone (--t-settle)"
+        )
+    if worst_c > max(2 * worst, MATCH_DB):
+        key = max(
+            (k for k in metrics if k.startswith("max_mismatch_db_continuous_")),
+            key=metrics.get,
+        ).removeprefix("max_mismatch_db_continuous_")
+        notes.append(
+            f"the continuous formula misses those delays: up to {worst_c:.3g} dB off (worst: "
+            f"{key}); where 1-Q is small (low frequency, the 3-1 filter's 1-Q ~ 3 tau^2 s^2, "
+            "small tau) the delay's omega*h dominates 1 - e^{-sh} Q"
+        )
+    else:
+        notes.append(
+            f"the continuous eq. (6) is close too here (up to {worst_c:.2g} dB): the sampling "
+            "delays matter little at these tau"
+        )
 
     def plot(out, folder):
         from fjr_pin import plots
@@ -303,4 +332,6 @@ def run(
         return paths
 
     first = next(iter(results))
-    return ScenarioOutput(NAME, results, metrics, params, arm, first, plot=plot, notes=notes)
+    return ScenarioOutput(
+        NAME, results, metrics, params, arm, first, plot=plot, notes=notes, units=units
+    )

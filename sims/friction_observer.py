@@ -25,7 +25,9 @@ What happens (report sec. IV.C, done honestly):
   drops from F_s to F_c (Stribeck) while τ̂_f still holds ≈ F_s, the excess F_s − F_c
   throws the motor past the target, it sticks again, and the cycle repeats: a
   stick-slip limit cycle ("hunting"). With F_s = F_c (same observer) it does not
-  appear: the static peak causes it.
+  appear: the static peak causes it (that run may still creep through one last
+  break-away before it stays stuck: one slip is not a cycle; ``limit_cycle_<variant>``
+  asks for repeated slips that go on to the end of the run).
 * A fast observer (large L, or the 2nd-order one with a high bandwidth) follows the
   drop within 1/L, so the excess acts too briefly: the motor lands on the target
   and the cycle dies out. The report says the 2nd-order observer solves the
@@ -35,6 +37,11 @@ What happens (report sec. IV.C, done honestly):
   band: a stuck motor stays stuck while |τ_c − τ_j| <= w, i.e. |θ − θ_d| <= w/K_p
   (motor side), so the cycle stops at its first landing inside the band, at the price
   of a steady error <= w/K_p.
+
+The notes of a run are built from its metrics: on another robot or with other gains
+they say what that run did, and warn when the arm does not regulate at all (e.g. the
+planar 2R at kp = 10, where gravity stiffness beats the PD: see
+:func:`sims._common.motor_pd_stability_margin`).
 """
 
 from __future__ import annotations
@@ -45,7 +52,17 @@ import fjr_pin as fp
 from fjr_pin.friction import LuGre
 from observers import FirstOrderFrictionObserver, SecondOrderFrictionObserver
 
-from ._common import ScenarioOutput, clipped_target, peak_to_peak, stable_substeps
+from ._common import (
+    ScenarioOutput,
+    clipped_target,
+    figure_grid,
+    kp_for_stability,
+    motor_pd_stability_margin,
+    peak_to_peak,
+    plural,
+    save_with_legend_below,
+    stable_substeps,
+)
 
 NAME = "friction-observer"
 SUMMARY = (
@@ -75,6 +92,12 @@ LABELS = {
 SLIP_SPEED = 1e-3
 #: Window of the steady-state metrics (the end of the run) [s].
 WINDOW = 2.0
+#: A stick-slip limit cycle repeats: at least this many break-aways in the second half
+#: of the run, and still one in the last WINDOW s. One break-away is a creep or a last
+#: correction that ends stuck, not a cycle.
+CYCLE_MIN_SLIPS = 2
+#: friction_estimates.png shows the first ESTIMATE_SPAN s (the break-aways) [s].
+ESTIMATE_SPAN = 3.0
 
 
 def run(
@@ -180,6 +203,7 @@ def run(
 
     K = plant.K
     theta_d = qd + arm.gravity_torque(qd) / K
+    band = 2.0 * fs / kp
     metrics: dict = {}
     for variant, res in results.items():
         metrics[f"steady_state_error_{variant}"] = _steady_error(res, qd)
@@ -187,8 +211,26 @@ def run(
     for variant, res in results.items():
         metrics[f"stick_slip_events_{variant}"] = _slips(res, t_final / 2)
         metrics[f"motor_error_final_{variant}"] = float(np.max(np.abs(res.theta[-1] - theta_d)))
+    for variant, res in results.items():
+        sel = res.t >= res.t[-1] - WINDOW
+        regulates = bool(np.max(np.abs(res.theta[sel] - theta_d)) <= band)
+        metrics[f"regulates_{variant}"] = regulates
+        metrics[f"limit_cycle_{variant}"] = bool(
+            regulates
+            and metrics[f"stick_slip_events_{variant}"] >= CYCLE_MIN_SLIPS
+            and _slips(res, res.t[-1] - WINDOW) >= 1
+        )
     metrics["stiction_bound_fs_over_kp"] = fs / kp
     metrics["dead_zone_bound_w_over_kp"] = dead_zone / kp
+    metrics["target_stability_margin"] = motor_pd_stability_margin(arm, qd, K, kp)
+    units = {}
+    for key in metrics:
+        if key.startswith(("stick_slip_events_", "regulates_", "limit_cycle_")):
+            units[key] = ""
+        elif key == "target_stability_margin":
+            units[key] = "N*m/rad"
+        else:
+            units[key] = "rad"
     params = dict(
         robot=arm.name,
         t_final=t_final,
@@ -210,32 +252,10 @@ def run(
         dt=dt,
         substeps=substeps,
         slip_speed=SLIP_SPEED,
+        cycle_min_slips=CYCLE_MIN_SLIPS,
+        regulation_band=band,
     )
-    cyc = [v for v in VARIANTS if metrics[f"stick_slip_events_{v}"] > 0]
-    notes = [
-        "steady_state_error = mean ||q - q_d|| over the last 2 s [rad]; oscillation_pp = "
-        "peak-to-peak of q there [rad]; stick_slip_events = motor break-aways "
-        f"(|dtheta| rising through {SLIP_SPEED:g} rad/s) in the second half of the run; "
-        "motor_error_final = max |theta - theta_d| at the end [rad]",
-        "no compensation: the motor sticks where K_p|theta - theta_d| <= F_s (error up to "
-        f"F_s/K_p = {fs / kp:g} rad on the motor), with no stick-slip; the small "
-        "oscillation_pp that remains (~1e-4 rad) is the link ringing on the undamped spring "
-        "(D = 0), not friction",
-        "a slow 1st-order observer acts like integral action: the estimate creeps up to the "
-        "static friction, the motor breaks away, friction drops F_s -> F_c while the lagging "
-        "compensation still holds ~F_s, the motor overshoots and sticks again: a stick-slip "
-        "limit cycle. With F_s = F_c the same observer does not cycle, it creeps to the target: the static peak causes the cycle",
-        "a fast observer (large L, or the 2nd-order one with a high bandwidth) follows the drop "
-        "within 1/L and the cycle dies out; a dead zone w lets the motor stay stuck while "
-        f"|theta - theta_d| <= w/K_p = {dead_zone / kp:g} rad, so the cycle stops, leaving an "
-        "error <= w/K_p",
-        "the report says the 2nd-order observer solves the oscillation: its order does not, "
-        "its bandwidth does (fo2_slow, 2nd order at 32 rad/s, cycles like fo1_small_L)",
-        "variants with stick-slip events in the second half: " + (", ".join(cyc) or "none"),
-        "the report (sec. IV.C) mentions the limit cycle and the dead zone without showing "
-        "where it comes from; here its cause (F_s > F_c with a lagging compensation) is isolated "
-        "by the F_s = F_c control run",
-    ]
+    notes = _notes(metrics, params, arm, K)
 
     def plot(out, folder):
         from fjr_pin import plots
@@ -244,28 +264,29 @@ def run(
         t1 = float(rs["none"].t[-1])
         span = max(WINDOW, t1 / 2)
         t0 = max(0.0, t1 - span)
-        paths = [
-            plots.joint_errors(
-                {LABELS[v]: rs[v] for v in VARIANTS},
-                qd,
-                folder / "joint_errors.png",
-                title=f"{arm.name} FJR, motor LuGre (F_s = {fs:g}, F_c = {fc:g} N·m): |q − q_d|",
-                log=True,
-            )
-        ]
+        fig, axes = figure_grid(
+            arm.nv, f"{arm.name} FJR, motor LuGre (F_s = {fs:g}, F_c = {fc:g} N·m): |q − q_d|"
+        )
+        for v in VARIANTS:
+            r = rs[v]
+            err = np.maximum(np.abs(r.q - qd), 1e-9)
+            for i, ax in enumerate(axes):
+                ax.semilogy(r.t, 1e3 * err[:, i], lw=1.3, label=LABELS[v])
+        for i, ax in enumerate(axes):
+            ax.set_ylabel(f"|q - q_d| {_joint_label(rs['none'], i)}\n[mrad]", fontsize=8)
+            ax.grid(alpha=0.3)
+        paths = [save_with_legend_below(fig, axes, folder / "joint_errors.png")]
         items = []
         for v in VARIANTS:
             r = rs[v]
             curves = [(r.t, 1e3 * (r.q[:, i] - qd[i]), _joint_label(r, i)) for i in range(arm.nv)]
-            ev = out.metrics[f"stick_slip_events_{v}"]
-            pp = out.metrics[f"oscillation_pp_{v}"]
-            items.append((f"{LABELS[v]}: p-p {1e3 * pp:.3g} mrad, {ev} slips", curves))
+            items.append((f"{LABELS[v]}\n{_verdict(out.metrics, v)}", curves))
         paths.append(
             plots.panels(
                 items,
                 folder / "limit_cycle.png",
-                title=f"Link error over the last {span:g} s: where the stick-slip cycle lives "
-                f"(p-p and slips: last {WINDOW:g} s / second half)",
+                title=f"Link error, last {span:g} s (p-p: last {WINDOW:g} s; slips: second "
+                "half; cycle: repeated slips to the end)",
                 ylabel="q − q_d [mrad]",
                 xlim=(t0, t1),
                 sharey=True,
@@ -288,16 +309,165 @@ def run(
             plots.panels(
                 items,
                 folder / "friction_estimates.png",
-                title="Friction observers: estimate τ̂_f against the true motor friction τ_f",
+                title="Friction observers: estimate τ̂_f against the true motor friction "
+                f"τ_f (first {min(ESTIMATE_SPAN, t1):g} s of {t1:g} s)",
                 ylabel="[N·m]",
-                xlim=(0.0, min(3.0, t1)),
+                xlim=(0.0, min(ESTIMATE_SPAN, t1)),
             )
         )
         return paths
 
     return ScenarioOutput(
-        NAME, results, metrics, params, arm, "fo1_small_L", plot=plot, notes=notes
+        NAME, results, metrics, params, arm, "fo1_small_L", plot=plot, notes=notes, units=units
     )
+
+
+def _verdict(m: dict, v: str) -> str:
+    """One panel title: p-p, slips and what they make (cycle or not)."""
+    ev = m[f"stick_slip_events_{v}"]
+    pp = m[f"oscillation_pp_{v}"]
+    if not m[f"regulates_{v}"]:
+        what = "does not regulate"
+    else:
+        what = "limit cycle" if m[f"limit_cycle_{v}"] else "no cycle"
+    return f"p-p {1e3 * pp:.3g} mrad, {plural(ev, 'slip')}, {what}"
+
+
+def _names(m: dict, key: str, variants=VARIANTS) -> list[str]:
+    return [v for v in variants if m[f"{key}_{v}"]]
+
+
+def _notes(m: dict, p: dict, arm, K) -> list[str]:
+    """The notes of one run: definitions, then what *this* run shows (from its metrics)."""
+    kp, fs, fc, w = p["kp"], p["lugre"]["fs"], p["lugre"]["fc"], p["dead_zone"]
+    bound, band = fs / kp, p["regulation_band"]
+    notes = [
+        "steady_state_error = mean ||q - q_d|| over the last 2 s [rad]; oscillation_pp = "
+        "peak-to-peak of q there [rad]; stick_slip_events = motor break-aways "
+        f"(|dtheta| rising through {SLIP_SPEED:g} rad/s) in the second half of the run; "
+        "motor_error_final = max |theta - theta_d| at the end [rad]; regulates = the motor "
+        f"stayed within 2 F_s/K_p = {band:g} rad of theta_d over the last {WINDOW:g} s; "
+        f"limit_cycle = regulates, >= {CYCLE_MIN_SLIPS} break-aways in the second half and "
+        f"still one in the last {WINDOW:g} s (a single break-away that ends stuck is a creep, "
+        "not a cycle)",
+    ]
+    margin = m["target_stability_margin"]
+    if margin <= 0:
+        need = kp_for_stability(arm, np.array(p["q_des"]), K, kp)
+        fix = (
+            f"raise --kp to about {need:.3g} N*m/rad (stiction band F_s/K_p shrinks with it)"
+            if np.isfinite(need)
+            else "stiffer joints (--stiffness) and a larger --kp"
+        )
+        notes.append(
+            f"WARNING: on {arm.name} the target is not a stable equilibrium of motor PD + "
+            f"g(q_d) with kp = {kp:g}: min eig(dg/dq + (K^-1 + K_p^-1)^-1) = {margin:.3g} "
+            f"N*m/rad < 0 (gravity stiffness beats the PD), so the arm cannot settle at q_d "
+            f"and the friction-observer comparison below is not meaningful; {fix}"
+        )
+    lost = [v for v in VARIANTS if not m[f"regulates_{v}"]]
+    if lost:
+        worst = max(m[f"motor_error_final_{v}"] for v in lost)
+        notes.append(
+            f"WARNING: not regulating (motor farther than {band:g} rad from theta_d at the "
+            f"end, up to {worst:.3g} rad): {', '.join(lost)}; their 'break-aways' are velocity "
+            "reversals of that motion, not stick-slip, and they count as no limit cycle"
+            + (
+                f"; the target is stable (margin {margin:.3g} N*m/rad) but the arm has not "
+                "settled: a larger --kd or a longer --t-final lets the swing die out"
+                if margin > 0
+                else ""
+            )
+        )
+    cyc = _names(m, "limit_cycle")
+    notes.append(
+        "limit cycle (repeated stick-slip to the end) in: "
+        + (", ".join(cyc) or "no variant")
+        + "; break-aways in the second half: "
+        + ", ".join(f"{v} {m[f'stick_slip_events_{v}']}" for v in VARIANTS)
+    )
+    # no compensation
+    if m["regulates_none"] and not m["limit_cycle_none"]:
+        e = m["motor_error_final_none"]
+        line = (
+            f"no compensation: the motor sticks {e:.3g} rad from theta_d (the band is "
+            f"K_p|theta - theta_d| <= F_s, i.e. <= F_s/K_p = {bound:g} rad), no limit cycle"
+        )
+        pp = m["oscillation_pp_none"]
+        if p["damping"] == 0 and pp < 0.1 * bound:
+            line += (
+                f"; its oscillation_pp ({pp:.2g} rad) is the link ringing on the undamped "
+                "spring (D = 0), not friction"
+            )
+        notes.append(line)
+    elif m["limit_cycle_none"]:
+        notes.append("no compensation: this run cycles even without compensation (unusual)")
+    # slow observer and its control run
+    if m["limit_cycle_fo1_small_L"]:
+        line = (
+            "a slow 1st-order observer acts like integral action: the estimate creeps up to the "
+            "static friction, the motor breaks away, friction drops F_s -> F_c while the lagging "
+            "compensation still holds ~F_s, the motor overshoots and sticks again: a stick-slip "
+            "limit cycle"
+        )
+        ev = m["stick_slip_events_fo1_small_L_fs_eq_fc"]
+        if fs > fc and m["regulates_fo1_small_L_fs_eq_fc"]:
+            if not m["limit_cycle_fo1_small_L_fs_eq_fc"]:
+                line += (
+                    f". With F_s = F_c the same observer does not cycle ({plural(ev, 'break-away')} "
+                    f"in the second half, ending at {m['motor_error_final_fo1_small_L_fs_eq_fc']:.2g}"
+                    " rad): the static peak causes the cycle"
+                )
+            else:
+                line += (
+                    f". Here F_s = F_c cycles too ({plural(ev, 'break-away')}): in this run the "
+                    "static peak is not the only cause"
+                )
+        notes.append(line)
+    elif m["regulates_fo1_small_L"]:
+        notes.append(
+            "the slow 1st-order observer does not cycle in this run (final motor error "
+            f"{m['motor_error_final_fo1_small_L']:.3g} rad): with these parameters its lag does "
+            "not leave enough excess F_s - F_c after a break-away"
+        )
+    # fast observers
+    fast = [v for v in ("fo1_large_L", "fo2") if m[f"regulates_{v}"]]
+    calm = [v for v in fast if not m[f"limit_cycle_{v}"]]
+    if calm:
+        notes.append(
+            "fast observers without a cycle: "
+            + ", ".join(f"{v} (error {m[f'steady_state_error_{v}']:.2g} rad)" for v in calm)
+            + ": they follow the friction drop within 1/L, so the excess acts too briefly"
+        )
+    if set(fast) - set(calm):
+        notes.append("fast observers that still cycle: " + ", ".join(sorted(set(fast) - set(calm))))
+    if m["regulates_dead_zone"]:
+        e = m["motor_error_final_dead_zone"]
+        if not m["limit_cycle_dead_zone"] and e <= w / kp:
+            notes.append(
+                f"the dead zone w = {w:g} N*m lets the motor stay stuck while |theta - theta_d| "
+                f"<= w/K_p = {w / kp:g} rad: no cycle, ending {e:.2g} rad from theta_d"
+            )
+        else:
+            notes.append(
+                f"the dead zone w = {w:g} N*m did not end the cycle in this run (cycle: "
+                f"{m['limit_cycle_dead_zone']}, final motor error {e:.3g} rad vs w/K_p = "
+                f"{w / kp:g})"
+            )
+    if m["limit_cycle_fo2_slow"] and m["regulates_fo2"] and not m["limit_cycle_fo2"]:
+        notes.append(
+            "the report says the 2nd-order observer solves the oscillation: its order does not, "
+            "its bandwidth does (fo2_slow, the 2nd-order observer at "
+            f"{np.sqrt(p['fo2_slow_kp'] / p['motor_inertia']):.3g} rad/s, cycles; fo2 at "
+            f"{np.sqrt(p['fo2_kp'] / p['motor_inertia']):.3g} rad/s does not)"
+        )
+    if m["limit_cycle_fo1_small_L"] and not m["limit_cycle_fo1_small_L_fs_eq_fc"]:
+        notes.append(
+            "the report (sec. IV.C) mentions the limit cycle and the dead zone without showing "
+            "where it comes from; here its cause (F_s > F_c with a lagging compensation) is "
+            "isolated by the F_s = F_c control run"
+        )
+    return notes
 
 
 def _steady_error(res, qd) -> float:

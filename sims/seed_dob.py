@@ -4,7 +4,8 @@ A rigid planar 2R arm in a vertical plane (the report's point masses, DESIGN.md)
 LuGre friction in every joint, joint PD with exact gravity compensation (Kp = 50,
 Kd = 5) from q0 = (0.7854, −π/2) to q_d = (0.2, 0) rad, 20 s at 1 ms; once with the
 PD alone and once with a model-based disturbance observer (report eqs. 1-8) in
-momentum form on the link side, so no acceleration is needed:
+momentum form on the link side, so no acceleration is needed (on another
+robot, ``--robot``, q0 and q_d default to its home pose and home + 0.3 rad):
 
     r_k = (p_k − p_{k−1})/h − τ_{k−1} − (n_{k−1} + n_k)/2,  n = Cᵀq̇ − g,  d̂ = Q r,
 
@@ -32,17 +33,36 @@ from __future__ import annotations
 import numpy as np
 
 import fjr_pin as fp
+from fjr_pin.errors import ParameterError
 from fjr_pin.friction import LuGre
 from fjr_pin.validation import joint_vector
 from observers import DisturbanceObserver, LowPassFilter
 
-from ._common import ScenarioOutput, final_error, peak_to_peak, settling_time
+from ._common import ScenarioOutput, clipped_target, final_error, peak_to_peak, settling_time
 
 NAME = "seed-dob"
 SUMMARY = "the report's 2R + LuGre experiment done right: PD+g sticks, a model-based DOB fixes it"
 
 #: Settling tolerance of ``settling_time_with_dob`` [rad].
 SETTLE_TOL = 1e-3
+#: The report's start and target on its planar 2R arm [rad].
+REPORT_Q0 = (0.7854, -np.pi / 2)
+REPORT_Q_DES = (0.2, 0.0)
+#: Target offset from the home pose on other robots [rad].
+TARGET_OFFSET = 0.3
+
+UNITS = {
+    "final_error_without_dob": "rad",
+    "final_error_with_dob": "rad",
+    "settling_time_with_dob": "s",
+    "oscillation_pp_with_dob": "rad",
+    "oscillation_pp_without_dob": "rad",
+    "max_joint_error_without_dob": "rad",
+    "stiction_bound_fs_over_kp": "rad",
+    "final_speed_with_dob": "rad/s",
+    "dob_estimate_error_final": "N*m",
+    "pd_damping_ratio_min": "",
+}
 
 
 def run(
@@ -50,8 +70,8 @@ def run(
     t_final: float = 20.0,
     kp: float = 50.0,
     kd: float = 5.0,
-    q0: tuple = (0.7854, -np.pi / 2),
-    q_des: tuple = (0.2, 0.0),
+    q0: tuple = (),
+    q_des: tuple = (),
     sigma0: float = 100.0,
     sigma1: float = 10.0,
     sigma2: float = 0.4,
@@ -68,16 +88,19 @@ def run(
     Parameters
     ----------
     robot : str
-        Arm name or URDF path (default the report's planar 2R arm); q0 and q_des
-        must have one value per joint.
+        Arm name or URDF path (default the report's planar 2R arm); q0 and q_des,
+        if given, must have one value per joint.
     t_final : float
         Duration of each run [s].
     kp, kd : float
         Joint PD gains, every joint [N·m/rad], [N·m·s/rad].
     q0 : tuple of float
-        Initial configuration [rad] (at rest).
+        Initial configuration [rad] (at rest); empty = chosen from the robot: the
+        report's (0.7854, −π/2) on planar_2r, else the robot's home pose.
     q_des : tuple of float
-        Target joint angles [rad].
+        Target joint angles [rad]; empty = chosen from the robot: the report's (0.2, 0)
+        on planar_2r, else home + :data:`TARGET_OFFSET` on every joint, clipped inside
+        the joint limits.
     sigma0, sigma1, sigma2 : float
         LuGre bristle stiffness [N·m/rad], bristle damping [N·m·s/rad], viscous
         coefficient [N·m·s/rad], every joint.
@@ -98,8 +121,7 @@ def run(
         Progress bars.
     """
     arm = fp.RobotArm.load(robot)
-    q0v = _vector(q0, arm, "q0")
-    qd = _vector(q_des, arm, "q_des")
+    q0v, qd = _start_and_target(arm, q0, q_des)
     friction = LuGre(sigma0=sigma0, sigma1=sigma1, sigma2=sigma2, fc=fc, fs=fs, vs=vs)
     plant = fp.RigidPlant(arm, friction)
     ctl = (
@@ -151,22 +173,7 @@ def run(
     M_d = arm.mass_matrix(qd)
     zeta = kd / (2.0 * np.sqrt(kp * np.diag(M_d)))
     metrics["pd_damping_ratio_min"] = float(zeta.min())
-    notes = [
-        "errors are ||q - q_d|| at t_final [rad]; settling time to 1e-3 rad; "
-        "oscillation_pp = peak-to-peak of q over the last 2 s (max over joints) [rad]",
-        f"without the DOB the arm sticks: friction opposes motion, so PD+g stops where "
-        f"K_p|q_i - q_d,i| = |tau_f,i| <= F_s, i.e. |q_i - q_d,i| <= F_s/K_p = {bound:g} rad "
-        f"(here max {err_without.max():.3g} rad)",
-        "with the DOB (momentum form, link side, Q = LPF) the error goes to ~0: Q(0) = 1 "
-        "cancels the constant friction that holds the arm; the DOB uses only q, dq, the "
-        "applied torque and the model, never the simulated friction",
-        f"the DOB settles in {metrics['settling_time_with_dob']:.3g} s: it cancels the friction's "
-        f"damping too, so the arm rings down like the frictionless arm under PD, whose damping "
-        f"ratio K_d/(2 sqrt(K_p M_ii)) is as low as {zeta.min():.2f} here; a larger kd settles faster",
-        "where the report is wrong: its Fig. 3 'oscillation without DOB' comes from friction "
-        "added with the wrong sign (it injects energy), and its 'DOB' filters the simulated "
-        "friction itself; physically PD+g with friction does not oscillate, it sticks",
-    ]
+    notes = _notes(metrics, without, bound, zeta, kd)
 
     def plot(out, folder):
         from fjr_pin import plots
@@ -207,7 +214,79 @@ def run(
         )
         return paths
 
-    return ScenarioOutput(NAME, results, metrics, params, arm, "with_dob", plot=plot, notes=notes)
+    units = {k: UNITS[k] for k in metrics}
+    return ScenarioOutput(
+        NAME, results, metrics, params, arm, "with_dob", plot=plot, notes=notes, units=units
+    )
+
+
+def _notes(m: dict, without, bound: float, zeta, kd: float) -> list[str]:
+    """Definitions, then what this run shows (from its metrics)."""
+    notes = [
+        "errors are ||q - q_d|| at t_final [rad]; settling time to 1e-3 rad; "
+        "oscillation_pp = peak-to-peak of q over the last 2 s (max over joints) [rad]",
+    ]
+    err = m["max_joint_error_without_dob"]
+    at_rest = (
+        float(np.max(np.abs(without.dq[-1]))) < 1e-6 and m["oscillation_pp_without_dob"] < 1e-6
+    )
+    if at_rest and err <= bound * (1 + 1e-6):
+        notes.append(
+            "without the DOB the arm sticks: friction opposes motion, so PD+g stops where "
+            f"K_p|q_i - q_d,i| = |tau_f,i| <= F_s, i.e. |q_i - q_d,i| <= F_s/K_p = {bound:g} rad "
+            f"(here max {err:.3g} rad)"
+        )
+    else:
+        notes.append(
+            f"WARNING: without the DOB the arm is {'at rest' if at_rest else 'still moving'} "
+            f"at t_final with a max joint error of {err:.3g} rad (stiction band F_s/K_p = "
+            f"{bound:g} rad): {'not' if at_rest else 'not yet'} the stuck equilibrium of the "
+            "default run; a longer --t-final or a larger --kd lets it settle"
+        )
+    e = m["final_error_with_dob"]
+    if e <= SETTLE_TOL:
+        notes.append(
+            f"with the DOB (momentum form, link side, Q = LPF) the error goes to {e:.2g} rad: "
+            "Q(0) = 1 cancels the constant friction that holds the arm; the DOB uses only q, "
+            "dq, the applied torque and the model, never the simulated friction"
+        )
+    else:
+        notes.append(
+            f"WARNING: with the DOB the error is still {e:.3g} rad at t_final (> {SETTLE_TOL:g}):"
+            " it has not converged; a longer --t-final, a larger --kd or a nominal model "
+            "closer to the arm (--mass-scale) helps"
+        )
+    ts = m["settling_time_with_dob"]
+    if np.isfinite(ts):
+        notes.append(
+            f"the DOB settles in {ts:.3g} s: it cancels the friction's damping too, so the arm "
+            "rings down like the frictionless arm under PD, whose damping ratio "
+            f"K_d/(2 sqrt(K_p M_ii)) is as low as {zeta.min():.2f} here"
+            + ("; a larger kd settles faster" if zeta.min() < 0.5 else "")
+        )
+    notes.append(
+        "where the report is wrong: its Fig. 3 'oscillation without DOB' comes from friction "
+        "added with the wrong sign (it injects energy), and its 'DOB' filters the simulated "
+        "friction itself; physically PD+g with friction does not oscillate, it sticks"
+    )
+    return notes
+
+
+def _start_and_target(arm, q0, q_des) -> tuple[np.ndarray, np.ndarray]:
+    """q0 and q_d [rad]: the given ones, or (empty) the defaults for this robot."""
+    report = arm.name == "planar_2r" and arm.nv == 2
+    if len(q0) == 0:
+        q0 = REPORT_Q0 if report else arm.home()
+    if len(q_des) == 0:
+        q_des = REPORT_Q_DES if report else clipped_target(arm, TARGET_OFFSET)
+    try:
+        return _vector(q0, arm, "q0"), _vector(q_des, arm, "q_des")
+    except ParameterError as exc:
+        raise ParameterError(
+            f"{exc} {arm.name} has {arm.nv} joints: pass --q0 and --q-des with {arm.nv} "
+            "values each (q0=..., q_des=... in Python), or leave both out to use the "
+            "robot's defaults."
+        ) from None
 
 
 class _NominalGravityPD:

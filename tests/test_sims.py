@@ -59,6 +59,28 @@ def test_seed_dob_sticks_without_and_converges_with_the_dob(seed_dob):
     np.testing.assert_allclose(d["dob.d_hat"][-1], d.tau_f[-1], atol=1e-3)
 
 
+def test_seed_dob_on_the_panda_picks_its_own_start_and_target():
+    """Without q0/q_des the panda starts at its home pose and aims inside its limits;
+    the physics of the default run holds there too (stuck in |e_i| <= F_s/K_p, DOB -> 0)."""
+    out = sims.run("seed-dob", robot="panda", t_final=8.0)
+    p, arm = out.params, out.arm
+    q0, qd = np.array(p["q0"]), np.array(p["q_des"])
+    assert q0.shape == qd.shape == (arm.nv,) == (7,)
+    np.testing.assert_allclose(q0, arm.home())
+    assert np.all(qd > arm.lower_limits) and np.all(qd < arm.upper_limits)
+    assert np.any(np.abs(qd - q0) > 0.1)  # a real move
+    w = out.results["without_dob"]
+    kp, fs = p["kp"], p["lugre"]["fs"]
+    assert np.all(np.abs(w.q[-1] - qd) <= fs / kp + 1e-9)
+    assert out.metrics["final_error_with_dob"] <= 1e-3
+    assert not any("WARNING" in n for n in out.notes)
+
+
+def test_seed_dob_wrong_length_says_how_many_values():
+    with pytest.raises(ParameterError, match="pass --q0 and --q-des with 7 values"):
+        sims.run("seed-dob", robot="panda", q0=(0.1, 0.2), t_final=0.1)
+
+
 def test_seed_dob_short_run_with_model_error():
     """A 20 % lighter nominal model still removes the stiction error (Q(0) = 1)."""
     out = sims.run("seed-dob", t_final=6.0, kd=15.0, mass_scale=0.8)
@@ -97,6 +119,81 @@ def test_friction_observer_variants(friction_observer):
         assert slips[v] == 0, v
     # the dead zone leaves the motor inside its band |θ − θ_d| <= w/K_p
     assert m["motor_error_final_dead_zone"] <= p["dead_zone"] / kp
+    # a limit cycle is repeated stick-slip to the end; one creep that ends stuck is not
+    cycle = {v: m[f"limit_cycle_{v}"] for v in sims.friction_observer.VARIANTS}
+    assert cycle["fo1_small_L"] and cycle["fo2_slow"]
+    for v in ("none", "fo1_large_L", "fo2", "dead_zone", "fo1_small_L_fs_eq_fc"):
+        assert not cycle[v], v
+    res = friction_observer.results
+    last = {v: r.t >= r.t[-1] - sims.friction_observer.WINDOW for v, r in res.items()}
+    speed = sims.friction_observer.SLIP_SPEED
+    # F_s = F_c: whatever it crept before, the motor is at rest (stuck) over the last 1 s
+    r = res["fo1_small_L_fs_eq_fc"]
+    assert np.all(np.abs(r.dtheta[r.t >= r.t[-1] - 1.0]) <= speed)
+    # a cycling variant both sticks and slips in the last window
+    for v in ("fo1_small_L", "fo2_slow"):
+        w = np.abs(res[v].dtheta[last[v], 0])
+        assert np.any(w > speed) and np.any(w <= speed), v
+    _assert_cycle_note_matches(friction_observer)
+
+
+def _assert_cycle_note_matches(out):
+    """The note that lists the cycling variants lists exactly those with limit_cycle."""
+    m = out.metrics
+    line = next(n for n in out.notes if n.startswith("limit cycle (repeated stick-slip"))
+    claimed = line.split(" in: ", 1)[1].split(";", 1)[0]
+    cycling = [v for v in sims.friction_observer.VARIANTS if m[f"limit_cycle_{v}"]]
+    assert claimed == (", ".join(cycling) or "no variant")
+    for v in sims.friction_observer.VARIANTS:
+        assert f"{v} {m[f'stick_slip_events_{v}']}" in line
+
+
+def _potential_hessian_min_eig(arm, q, theta, K, kp, h=1e-4):
+    """Smallest eigenvalue of the Hessian of the total potential of motor PD + g(q_d),
+    U_g(q) + ½K|θ − q|² + ½K_p|θ − θ_d|² − g(q_d)·θ, in (q, θ), by finite differences
+    of the rigid-body potential energy (independent of the scenario's formula)."""
+    n = arm.nv
+    x0 = np.concatenate([q, theta])
+
+    def U(x):
+        qq, th = x[:n], x[n:]
+        return (
+            arm.potential_energy(qq) + 0.5 * K * np.sum((th - qq) ** 2) + 0.5 * kp * np.sum(th**2)
+        )
+
+    H = np.zeros((2 * n, 2 * n))
+    E = np.eye(2 * n) * h
+    for i in range(2 * n):
+        for j in range(2 * n):
+            H[i, j] = (
+                U(x0 + E[i] + E[j])
+                - U(x0 + E[i] - E[j])
+                - U(x0 - E[i] + E[j])
+                + U(x0 - E[i] - E[j])
+            ) / (4 * h * h)
+    return float(np.linalg.eigvalsh(0.5 * (H + H.T)).min())
+
+
+def test_friction_observer_notes_follow_the_run_on_the_planar_2r():
+    """At kp = 10 the planar 2R's gravity stiffness beats the PD in series with the spring:
+    q_d is a saddle of the potential, the arm cannot settle there. The notes must say so
+    and must not claim stick-slip results the run did not produce."""
+    out = sims.run("friction-observer", robot="planar_2r")
+    m, p = out.metrics, out.params
+    qd = np.array(p["q_des"])
+    # the Hessian's definiteness does not depend on the linear terms (θ_d, g(q_d))
+    eig = _potential_hessian_min_eig(out.arm, qd, qd, p["stiffness"], p["kp"])
+    assert eig < 0
+    assert m["target_stability_margin"] < 0
+    # the arm really did not regulate: its final link error is far outside any stiction band
+    for v in sims.friction_observer.VARIANTS:
+        assert m[f"steady_state_error_{v}"] > 10 * m["stiction_bound_fs_over_kp"], v
+        assert not m[f"regulates_{v}"] and not m[f"limit_cycle_{v}"], v
+    text = " ".join(out.notes)
+    assert "WARNING" in text and "not a stable equilibrium" in text
+    for claim in ("with no stick-slip", "cycle dies out", "the static peak causes", "no cycle,"):
+        assert claim not in text, claim
+    _assert_cycle_note_matches(out)
 
 
 @pytest.mark.parametrize("variant", ["fo1_small_L", "fo1_large_L", "dead_zone"])
@@ -228,6 +325,46 @@ def test_tomei_pd():
     assert m["final_error_motor_pd"] < 1e-3
     assert m["final_error_plain_pd"] == pytest.approx(m["predicted_plain_offset"], rel=0.05)
     assert m["final_error_plain_pd"] > 10 * m["final_error_motor_pd"]
+
+
+SHORT = {
+    "seed-dob": dict(t_final=1.0),
+    "friction-observer": dict(t_final=2.0),
+    "collision": dict(t_final=0.6, t_contact=0.3, duration=0.2),
+    "tomei-pd": dict(t_final=0.5),
+    "dob-frequency": dict(taus=(0.01,), t_settle=0.2),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SHORT))
+def test_every_metric_has_a_unit_and_the_summary_carries_them(name, tmp_path):
+    out = sims.run(name, **SHORT[name])
+    assert out.missing_units() == []
+    assert set(out.units) >= set(out.metrics)
+    assert all(isinstance(u, str) for u in out.units.values())
+    for k, v in out.metrics.items():
+        if isinstance(v, (bool, str)):
+            assert out.units[k] == "", k  # booleans and names carry no unit
+        if k.endswith("_s"):
+            assert out.units[k] == "s", k
+    summary = sims.write_run(out, tmp_path, playback=False)
+    assert summary["units"] == {k: out.units[k] for k in out.metrics}
+    import json
+
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk["units"] == summary["units"]
+
+
+def test_collision_times_that_are_sample_multiples_print_cleanly():
+    """The detection comes at a sample k·dt: its delay prints as such (no 0.006000000000000005)."""
+    out = sims.run("collision", **SHORT["collision"])
+    d = out.metrics["detection_delay_s"]
+    dt = out.params["dt"]
+    k = round((d + out.params["t_contact"]) / dt)
+    assert d == float(f"{k * dt - out.params['t_contact']:.12g}")
+    assert len(repr(d)) <= 14
+    names = [a.name for a in out.forces(out)]
+    assert not any(n.endswith("force") for n in names)  # the legend adds " force"
 
 
 def test_registry_lists_every_scenario():
