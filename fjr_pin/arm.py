@@ -286,25 +286,37 @@ class RobotArm:
         """Names of the joints locked out of the full URDF model."""
         return [self._full_model.names[i] for i in self._locked_ids]
 
+    def _position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        lo = np.array(self.model.lowerPositionLimit, dtype=float)
+        hi = np.array(self.model.upperPositionLimit, dtype=float)
+        unset = lo == hi  # e.g. <limit lower="0" upper="0"/> of CAD exporters: no range
+        lo[unset], hi[unset] = -np.inf, np.inf
+        return lo, hi
+
     @property
     def lower_limits(self) -> np.ndarray:
-        """Lower position limits [rad or m] (−inf where the URDF gives none)."""
-        return np.array(self.model.lowerPositionLimit, dtype=float)
+        """Lower position limits [rad or m] (−inf where the URDF gives none, or gives a
+        zero-width range such as lower = upper = 0, which CAD exporters write for
+        "not set")."""
+        return self._position_limits()[0]
 
     @property
     def upper_limits(self) -> np.ndarray:
-        """Upper position limits [rad or m] (+inf where the URDF gives none)."""
-        return np.array(self.model.upperPositionLimit, dtype=float)
+        """Upper position limits [rad or m] (+inf where the URDF gives none; see
+        :attr:`lower_limits`)."""
+        return self._position_limits()[1]
 
     @property
     def velocity_limits(self) -> np.ndarray:
-        """Velocity limits [rad/s or m/s]."""
-        return np.array(self.model.velocityLimit, dtype=float)
+        """Velocity limits [rad/s or m/s] (+inf where the URDF gives none or 0)."""
+        v = np.array(self.model.velocityLimit, dtype=float)
+        return np.where(v > 0, v, np.inf)
 
     @property
     def effort_limits(self) -> np.ndarray:
-        """Effort limits [N·m or N]."""
-        return np.array(self.model.effortLimit, dtype=float)
+        """Effort limits [N·m or N] (+inf where the URDF gives none or 0)."""
+        e = np.array(self.model.effortLimit, dtype=float)
+        return np.where(e > 0, e, np.inf)
 
     @cached_property
     def total_mass(self) -> float:

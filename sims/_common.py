@@ -73,16 +73,6 @@ def plural(n: int, word: str) -> str:
     return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
 
-def position_limits(arm: RobotArm) -> tuple[np.ndarray, np.ndarray]:
-    """Joint limits [rad], with a degenerate range (lower >= upper, e.g. a URDF that
-    writes ``lower=0 upper=0`` for "no limit") taken as unlimited (±inf)."""
-    lo = np.array(arm.lower_limits, dtype=float)
-    hi = np.array(arm.upper_limits, dtype=float)
-    none = ~(hi > lo)
-    lo[none], hi[none] = -np.inf, np.inf
-    return lo, hi
-
-
 def gravity_stiffness(arm: RobotArm, q, h: float = 1e-6) -> np.ndarray:
     """∂g/∂q at ``q`` (symmetric part, central differences) [N·m/rad]."""
     q = np.asarray(q, dtype=float)
@@ -211,7 +201,7 @@ def stable_substeps(plant, x0, dt: float, limit: float = 1.5) -> int:
 
 def clipped_target(arm: RobotArm, offset, margin: float = 0.05) -> np.ndarray:
     """q_d = home + offset, clipped ``margin`` inside the joint limits [rad]."""
-    lo, hi = position_limits(arm)
+    lo, hi = arm.lower_limits, arm.upper_limits  # ±inf where none (or lower = upper)
     return np.clip(arm.home() + np.asarray(offset, dtype=float), lo + margin, hi - margin)
 
 

@@ -40,7 +40,6 @@ from ._common import (
     ScenarioOutput,
     figure_grid,
     plural,
-    position_limits,
     round_sig,
     save_with_legend_below,
     stable_substeps,
@@ -180,7 +179,7 @@ def run(
         arm, fp.FlexibleJoints(stiffness, motor_inertia, 0.0, friction=fr)
     )
     home = arm.home()
-    lo, hi = position_limits(arm)
+    lo, hi = arm.lower_limits, arm.upper_limits  # ±inf where none (or lower = upper)
     amp = np.minimum(amplitude, np.maximum(0.0, np.minimum(hi - home, home - lo) - 0.05))
     phase = np.arange(arm.nv) * np.pi / 4
     traj = fp.Sine(home, amp, frequency, phase)

@@ -477,3 +477,16 @@ def test_every_robot_loads_with_its_meshes(name, rng):
         assert geom.parentJoint < arm.model.njoints
         if "BVH" in type(geom.geometry).__name__:  # a mesh, not a primitive shape
             assert os.path.isfile(geom.meshPath), f"{name}: mesh {geom.meshPath} missing"
+
+
+def test_unset_urdf_limits_read_as_none():
+    """double_pendulum.urdf writes lower = upper = 0, effort = velocity = 0 (a CAD
+    exporter's "not set"): no range, so ±inf; a real range stays as written."""
+    dp = RobotArm.from_name("double_pendulum")
+    assert np.all(dp.lower_limits == -np.inf) and np.all(dp.upper_limits == np.inf)
+    assert np.all(dp.effort_limits == np.inf) and np.all(dp.velocity_limits == np.inf)
+    panda = RobotArm.from_name("panda")
+    assert np.all(np.isfinite(panda.lower_limits)) and np.all(
+        panda.lower_limits < panda.upper_limits
+    )
+    np.testing.assert_array_equal(panda.upper_limits, panda.model.upperPositionLimit)
