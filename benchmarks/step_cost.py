@@ -21,8 +21,8 @@ and noisy). Measured:
     observers (they would only add cost on the MuJoCo side).
 
 Also: cost per step against the number of joints (planar 2R, UR5, panda, a generated
-20-joint chain) and against the horizon; a batch of 64 runs with different gains over
-a process pool (2 workers), as throughput per core; the first call's compile time
+20-joint chain) and against the horizon; a batch of 64 runs with different gains through
+``fjr_pin.sweep`` (2 worker processes), as throughput per core; the first call's compile time
 in a fresh process with empty caches, and with the caches warm.
 """
 
@@ -37,7 +37,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pinocchio as pin
@@ -255,8 +254,7 @@ def time_mj_step_only(arm, n_iter) -> float:
 
 
 # --------------------------------------------------------------------------- batch
-def _batch_job(args):
-    name, t_final, kp, kd = args
+def _batch_job(name, t_final, kp, kd):
     arm = _ARMS.setdefault(name, load_arm(name))
     r = run_fjr(arm, t_final, kp, kd)
     return float(np.abs(r.q[-1]).sum())
@@ -266,15 +264,14 @@ _ARMS: dict[str, RobotArm] = {}
 
 
 def batch(name, n_runs, t_final, workers):
-    """(wall s, steps per second per core) of n_runs independent runs over workers."""
-    gains = [(name, t_final, 500.0 + 20.0 * i, 30.0 + 0.5 * i) for i in range(n_runs)]
+    """(wall s, steps per second per core) of n_runs independent runs with
+    ``fjr_pin.sweep`` over ``workers`` processes (1: a plain loop)."""
+    points = [
+        dict(name=name, t_final=t_final, kp=500.0 + 20.0 * i, kd=30.0 + 0.5 * i)
+        for i in range(n_runs)
+    ]
     t0 = time.perf_counter()
-    if workers == 1:
-        for g in gains:
-            _batch_job(g)
-    else:
-        with ProcessPoolExecutor(workers) as ex:
-            list(ex.map(_batch_job, gains, chunksize=max(1, n_runs // (4 * workers))))
+    fp.sweep(_batch_job, points, workers=workers)
     el = time.perf_counter() - t0
     steps = n_runs * int(round(t_final / DT))
     return el, steps / el / workers
