@@ -38,6 +38,8 @@ class ScenarioOutput:
     notes : list[str]
         Lines a person should read with the numbers (what they mean, caveats); lines
         that state a result are built from the metrics of this run.
+    playback : bool
+        False for a scenario whose motion is too small to see (no playback.html).
     units : dict[str, str]
         Unit of every metric (``"rad"``, ``"s"``, ``"N*m"``, ``"N"``, ``"dB"``; ``""``
         for counts, booleans, names and ratios), written to summary.json as ``"units"``.
@@ -53,6 +55,7 @@ class ScenarioOutput:
     forces: Callable | None = None
     notes: list[str] = field(default_factory=list)
     units: dict[str, str] = field(default_factory=dict)
+    playback: bool = True
 
     def missing_units(self) -> list[str]:
         """Metric names without an entry in :attr:`units` (empty when complete)."""
@@ -252,7 +255,7 @@ def write_run(
     if out.plot is not None:
         for p in out.plot(out, folder):
             files[f"plot:{Path(p).stem}"] = Path(p).name
-    if playback:
+    if playback and out.playback:
         from fjr_pin.playback import export_html
 
         res = out.results[out.primary]

@@ -332,6 +332,11 @@ def run(
         return paths
 
     first = next(iter(results))
-    return ScenarioOutput(
-        NAME, results, metrics, params, arm, first, plot=plot, notes=notes, units=units
+    notes.append(
+        "no playback.html: the pendulum's response to the disturbance is a few mrad "
+        "around rest, nothing to see in 3-D; the Bode plot is the result"
     )
+    return ScenarioOutput(
+        NAME, results, metrics, params, arm, first, plot=plot, notes=notes, units=units,
+        playback=False,
+    )  # fmt: skip
