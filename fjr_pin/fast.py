@@ -10,6 +10,9 @@ functions the Python classes call (``FlexibleJointPlant.fast_step`` ->
 :func:`fjr_pin.plant.flexible_step_into`, ``MotorPD.command`` ->
 :func:`fjr_pin.controllers.pd_law_into`, ``MomentumObserver.update`` ->
 :func:`observers.momentum.momentum_kernel`, ...): each equation is written once.
+The kernel receives its arrays by address (see "buffers" below), so that it makes no
+reference-count traffic; per panda step it costs ~1.1 µs of compute and ~0.1 µs of
+call, against ~3.6 µs for the three Pinocchio calls (``benchmarks/step_cost.py``).
 
 The compiled-component protocol. A controller or observer takes part when it has a
 ``compiled_spec`` method that returns, after ``reset``:
