@@ -52,11 +52,14 @@ from numba.core import config as numba_config
 from numba.extending import intrinsic
 
 from .plant import (
+    drift_iteration_into,
     flexible_step_into,
     joint_torque_into,
+    kick_torque_into,
     rigid_step_into,
     state_is_valid,
     step_work_shape,
+    symmetric_matvec_into,
 )
 
 __all__ = [
@@ -143,21 +146,39 @@ def cache_dir() -> Path:
     I_REF,
     I_COL_Z,
     I_NOBS,
+    I_SYMP,
+    I_ZERO_NN,
     I_OBS,
-) = range(21)
+) = range(23)
 #: Per observer, 7 entries from I_OBS: par, par end, st, st end, out col, out end, comp col.
 OBS_STRIDE = 7
 #: Vectors of length n in block V, in this order.
-V_TAU_PREV, V_TAU_C, V_TAU_M, V_COMP, V_TAU_EXT, V_TAU_F, V_TAU_J, V_LIMIT, V_K, V_B, V_D = range(
-    11
-)
-N_VECTORS = 11
+(
+    V_TAU_PREV,
+    V_TAU_C,
+    V_TAU_M,
+    V_COMP,
+    V_TAU_EXT,
+    V_TAU_F,
+    V_TAU_J,
+    V_LIMIT,
+    V_K,
+    V_B,
+    V_D,
+    V_KICK_EXT,
+    V_P,
+    V_V_NEW,
+    V_ZERO,
+) = range(15)
+N_VECTORS = 15
 #: Recording columns (multiples of n): q, dq, tau_m, tau_c, tau_f, tau_ext, theta, dtheta, tau_j.
 REC_KEYS = ("q", "dq", "tau_m", "tau_c", "tau_f", "tau_ext", "theta", "dtheta", "tau_j")
 #: F[0] = dt, F[1] = max_velocity; blocks start at F_HEAD.
 F_HEAD = 2
 
-STATUS_OK, STATUS_DIVERGED, STATUS_BAD_COMMAND = 0, 1, 2
+STATUS_OK, STATUS_DIVERGED, STATUS_BAD_COMMAND, STATUS_DRIFT = 0, 1, 2, 3
+#: Fixed-point tolerance and iteration cap of the symplectic drift (as FlexibleJointPlant's).
+DRIFT_TOL, DRIFT_MAX_ITERATIONS = 1e-13, 30
 
 # --------------------------------------------------------------------------- buffers
 # The step kernel receives its arrays as raw addresses (one int64 table, P_*), not as
@@ -296,23 +317,70 @@ def step_tail(k, M, C, g, F, I, R):
     rows, cols = step_work_shape(n)
     work = F[I[I_WORK] : I[I_WORK] + rows * cols].reshape((rows, cols))
     h = F[0]
+    symplectic = I[I_SYMP] != 0
+    ext, Cs = tau_ext, C
+    if symplectic:  # the kick: the fast step with C q̇ -> −Cᵀ q̇ (see symplectic_step)
+        ext = vec(F, I, V_KICK_EXT)
+        kick_torque_into(C, x[n : 2 * n], tau_ext, ext)
+        Cs = F[I[I_ZERO_NN] : I[I_ZERO_NN] + n * n].reshape((n, n)).T  # zeros, F order
     if I[I_FLEX] != 0:
         flexible_step_into(
-            x, tau_m, tau_ext, M, C, g, vec(F, I, V_K), vec(F, I, V_B), vec(F, I, V_D),
+            x, tau_m, ext, M, Cs, g, vec(F, I, V_K), vec(F, I, V_B), vec(F, I, V_D),
             I[I_FKIND], ft, h, x_new, tau_f, tau_j, work,
         )  # fmt: skip
     else:
-        rigid_step_into(x, tau_m, tau_ext, M, C, g, I[I_FKIND], ft, h, x_new, tau_f, work)
+        rigid_step_into(x, tau_m, ext, M, Cs, g, I[I_FKIND], ft, h, x_new, tau_f, work)
     for i in range(n):
         rec[4 * n + i] = tau_f[i]
+    if symplectic:
+        symmetric_matvec_into(M, x_new[n : 2 * n], vec(F, I, V_P))
+        return STATUS_DRIFT  # the driver iterates step_drift with M(q⁺), then step_finish
+    return step_commit(F, I)
+
+
+@njit(cache=True)
+def step_commit(F, I):
+    """Divergence check, then x <- x_new and τ_m,prev <- τ_m."""
+    n, nx = I[I_N], I[I_NX]
+    x = F[I[I_X] : I[I_X] + nx]
+    x_new = F[I[I_XN] : I[I_XN] + nx]
     if not state_is_valid(x_new, n, I[I_FLEX] != 0, F[1]):
         return STATUS_DIVERGED
     for i in range(nx):
         x[i] = x_new[i]
-    tau_prev = vec(F, I, V_TAU_PREV)
+    tau_prev, tau_m = vec(F, I, V_TAU_PREV), vec(F, I, V_TAU_M)
     for i in range(n):
         tau_prev[i] = tau_m[i]
     return STATUS_OK
+
+
+@njit(cache=True)
+def step_drift(p):
+    """One drift iteration with data.M = M(q⁺) (the driver's crba); 1 when converged."""
+    M, C, g, F, I, R = step_buffers(p)
+    n, nx = I[I_N], I[I_NX]
+    x = F[I[I_X] : I[I_X] + nx]
+    x_new = F[I[I_XN] : I[I_XN] + nx]
+    rows, cols = step_work_shape(n)
+    work = F[I[I_WORK] : I[I_WORK] + rows * cols].reshape((rows, cols))
+    done = drift_iteration_into(
+        M, vec(F, I, V_P), x[0:n], F[0], x_new[0:n], vec(F, I, V_V_NEW), vec(F, I, V_ZERO),
+        work[6 : 6 + n, :n], DRIFT_TOL,
+    )  # fmt: skip
+    return 1 if done else 0
+
+
+@njit(cache=True)
+def step_finish(p):
+    """After the drift: q̇⁺ = (q⁺ − q)/h, then :func:`step_commit`."""
+    M, C, g, F, I, R = step_buffers(p)
+    n, nx = I[I_N], I[I_NX]
+    x = F[I[I_X] : I[I_X] + nx]
+    x_new = F[I[I_XN] : I[I_XN] + nx]
+    h = F[0]
+    for i in range(n):
+        x_new[n + i] = (x_new[i] - x[i]) / h
+    return step_commit(F, I)
 
 
 @njit(cache=True)
@@ -452,8 +520,8 @@ def unsupported_reason(plant, controller, observers, loads, sensors, integrator,
     from .friction import FRICTION_CUSTOM
     from .plant import FlexibleJointPlant, RigidPlant
 
-    if integrator != "fast":
-        return f"integrator {integrator!r} (only 'fast' is compiled)"
+    if integrator not in ("fast", "symplectic"):
+        return f"integrator {integrator!r} (only 'fast' and 'symplectic' are compiled)"
     if substeps != 1:
         return "substeps > 1"
     if not sensors.ideal:
@@ -477,7 +545,10 @@ def unsupported_reason(plant, controller, observers, loads, sensors, integrator,
 class CompiledRun:
     """A prepared compiled run: buffers, the step kernel and its Python driver."""
 
-    def __init__(self, plant, ctl_spec, obs_specs, names, n_steps, dt, limit, max_velocity):
+    def __init__(
+        self, plant, ctl_spec, obs_specs, names, n_steps, dt, limit, max_velocity,
+        integrator="fast",
+    ):  # fmt: skip
         arm = plant.arm
         n, nx, nz = arm.nv, plant.nx, plant.nz
         flexible = bool(plant.flexible)
@@ -500,6 +571,7 @@ class CompiledRun:
         alloc("ft", 6 * n)
         rows, cols = step_work_shape(n)
         alloc("work", rows * cols)
+        alloc("zero_nn", n * n)
         alloc("cpar", cpar.size)
         alloc("cst", cst.size)
         alloc("ref", ref.size)
@@ -525,6 +597,8 @@ class CompiledRun:
         I[I_CST], I[I_CST_END] = blocks["cst"]
         I[I_REF] = blocks["ref"][0]
         I[I_COL_Z], I[I_NOBS] = base, len(obs_specs)
+        I[I_SYMP], I[I_ZERO_NN] = int(integrator == "symplectic"), blocks["zero_nn"][0]
+        self.symplectic = integrator == "symplectic"
         for j, (_, par, st, onames) in enumerate(obs_specs):
             b = I_OBS + OBS_STRIDE * j
             I[b], I[b + 1] = blocks[f"par{j}"]
@@ -606,6 +680,20 @@ class CompiledRun:
                 tau_ext[:] = 0.0
                 ext_zero[0] = True
 
+        if self.symplectic:
+            q_new = self.x_new[0:n]
+            step_kernel = kernel
+
+            def kernel(k, p):  # the kick, then the drift's fixed point on M(q⁺)
+                status = step_kernel(k, p)
+                if status != STATUS_DRIFT:
+                    return status
+                for _ in range(DRIFT_MAX_ITERATIONS):
+                    crba(model, data, q_new)
+                    if step_drift(p):
+                        break
+                return step_finish(p)
+
         # Step 0 alone: its wall time is the kernel's compile (or cache load) time.
         t0c = time.perf_counter()
         if windows:
@@ -615,7 +703,8 @@ class CompiledRun:
         gravity(model, data, q)
         status = kernel(0, p)
         _COMPILE_SECONDS.setdefault(self.tag, time.perf_counter() - t0c)
-        kernel = self._entry()  # compiled by now
+        if not self.symplectic:
+            kernel = self._entry()  # compiled by now
         k = 0
         if not status and not windows and bar is None:  # the common case, kept lean
             for k in range(1, self.n_steps + 1):
@@ -695,7 +784,9 @@ class CompiledRun:
         return rec
 
 
-def prepare(plant, controller, observers, names, n_steps, dt, limit, max_velocity):
+def prepare(
+    plant, controller, observers, names, n_steps, dt, limit, max_velocity, integrator="fast"
+):
     """A :class:`CompiledRun` for components already reset at k = 0, or None if one
     of them declines (its ``compiled_spec`` returned None)."""
     ctl_spec = controller.compiled_spec(plant, dt, n_steps)
@@ -710,4 +801,6 @@ def prepare(plant, controller, observers, names, n_steps, dt, limit, max_velocit
     for fn in [ctl_spec[0]] + [s[0] for s in obs_specs]:
         if _importable(fn) is None:
             return None
-    return CompiledRun(plant, ctl_spec, obs_specs, names, n_steps, dt, limit, max_velocity)
+    return CompiledRun(
+        plant, ctl_spec, obs_specs, names, n_steps, dt, limit, max_velocity, integrator
+    )

@@ -121,6 +121,46 @@ def spd_solve_into(A, shift, b, x, L):
 
 
 @njit(cache=True)
+def symmetric_matvec_into(M, v, out):
+    """out = M v for a symmetric M read from its upper triangle (e.g. p = M q̇)."""
+    n = v.shape[0]
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += M[min(i, j), max(i, j)] * v[j]
+        out[i] = s
+
+
+@njit(cache=True)
+def kick_torque_into(C, v, tau_ext, out):
+    """out = τ_ext + Cᵀ q̇: the symplectic kick's momentum rate, eq. (34), enters the
+    fast step as an external torque (with C = 0 there)."""
+    n = v.shape[0]
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += C[j, i] * v[j]
+        out[i] = tau_ext[i] + s
+
+
+@njit(cache=True)
+def drift_iteration_into(M, p, q, h, q_new, v_new, zero, L, tol):
+    """One fixed-point iteration of the symplectic drift q⁺ = q + h M(q⁺)⁻¹ p.
+
+    M is M(q_new) [kg·m²]; v_new and q_new are updated in place. True when q_new moved
+    by at most tol·(1 + max|q|) [rad] (converged).
+    """
+    spd_solve_into(M, zero, p, v_new, L)
+    change, qmax = 0.0, 0.0
+    for i in range(q.shape[0]):
+        q_next = q[i] + h * v_new[i]
+        change = max(change, abs(q_next - q_new[i]))
+        qmax = max(qmax, abs(q[i]))
+        q_new[i] = q_next
+    return change <= tol * (1.0 + qmax)
+
+
+@njit(cache=True)
 def _momentum_minus_coriolis_into(M, C, v, h, mv):
     """mv = M v − h C v (M read from its upper triangle)."""
     n = v.shape[0]
@@ -277,28 +317,25 @@ class _PlantBase:
         for |M⁻¹| ~ 150 on the panda's wrist). With this step the report's momentum
         observer (Euler form) is the exact discrete momentum balance.
         """
-        q = np.array(self.positions(x)[0])
-        v = np.array(self.positions(x)[1])
+        n = self.nv
+        q = np.array(self.positions(x)[0], dtype=float)
+        v = np.array(self.positions(x)[1], dtype=float)
         kick_terms = ModelTerms(
             q=terms.q, dq=terms.dq, M=terms.M, C=np.zeros_like(terms.C), g=terms.g,
             CT_dq=terms.CT_dq, p=terms.p,
         )  # fmt: skip
-        x_new, out = self.fast_step(x, tau, np.asarray(tau_ext) + terms.C.T @ v, kick_terms, h)
+        ext = np.empty(n)
+        kick_torque_into(terms.C, v, np.ascontiguousarray(tau_ext, dtype=float), ext)
+        x_new, out = self.fast_step(x, tau, ext, kick_terms, h)
         L = self.layout
-        v_kick = x_new[L["dq"]]
-        p = terms.M @ v_kick  # the momentum after the kick (fast_step solved M v = p)
-        q_new = np.ascontiguousarray(x_new[L["q"]])
+        p = np.empty(n)  # the momentum after the kick (fast_step solved M v = p)
+        symmetric_matvec_into(terms.M, np.ascontiguousarray(x_new[L["dq"]]), p)
+        q_new = np.array(x_new[L["q"]], dtype=float)
         model, data = self.arm.model, self.arm.data
-        n = self.nv
         zero, v_new, factor = np.zeros(n), np.empty(n), np.empty((n, n))
-        scale = tol * (1.0 + float(np.max(np.abs(q))))
         for _ in range(max_iterations):
-            # M(q⁺) v⁺ = p by the compiled Cholesky solve (the loop's own, no scipy overhead)
-            spd_solve_into(pin.crba(model, data, q_new), zero, p, v_new, factor)
-            q_next = q + h * v_new
-            change = float(np.max(np.abs(q_next - q_new)))
-            q_new = q_next
-            if change <= scale:
+            if drift_iteration_into(pin.crba(model, data, q_new), p, q, h, q_new, v_new, zero,
+                                    factor, tol):  # fmt: skip
                 break
         x_new[L["q"]] = q_new
         x_new[L["dq"]] = (q_new - q) / h

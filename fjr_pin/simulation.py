@@ -70,7 +70,8 @@ def simulate(
         ``"fast"``: the plant's semi-implicit step (stable at 1 ms for stiff joints
         and LuGre σ0 = 1e5; compiled; a first-order energy drift in free undamped
         motion); ``"symplectic"``: the momentum-form symplectic Euler step (no
-        energy drift, a few extra CRBA calls per step, Python path); ``"rk4"``: classical Runge–Kutta with ``substeps`` per
+        energy drift; compiled too, with ~4-5 extra CRBA calls per step for the
+        implicit drift, about 2x the fast step); ``"rk4"``: classical Runge–Kutta with ``substeps`` per
         period (needs many substeps for stiff friction); ``"radau"``/``"bdf"``:
         ``scipy.integrate.solve_ivp`` on each period with the analytic Jacobian,
         tolerances ``rtol``/``atol`` — the accuracy reference.
@@ -85,7 +86,7 @@ def simulate(
     compiled : {"auto", True, False}
         ``"auto"`` (default): run the compiled loop of :mod:`fjr_pin.fast` (three
         Pinocchio calls and one numba kernel per step) when the configuration allows
-        it — integrator "fast", substeps = 1, ideal sensors, a built-in plant and
+        it — integrator "fast" or "symplectic", substeps = 1, ideal sensors, a built-in plant and
         friction model, and a controller and observers that provide ``compiled_spec``
         (JointPDGravity, MotorPD, the friction observers, MomentumObserver) — and the
         Python loop otherwise (e.g. a user-written controller). Both run the same
@@ -187,8 +188,9 @@ def simulate(
             for o in observers:
                 o.reset(step0)
             run = fast.prepare(
-                plant, controller, observers, names, n_steps, dt, limit, max_velocity
-            )
+                plant, controller, observers, names, n_steps, dt, limit, max_velocity,
+                integrator,
+            )  # fmt: skip
             if run is None:
                 why = "a component declined (its compiled_spec returned None)"
         if why is not None and compiled is True:

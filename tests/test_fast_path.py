@@ -196,7 +196,8 @@ def test_divergence_is_reported_like_the_python_path(panda):
 
 
 # ---------------------------------------------------------------------- uncompiled source
-def test_compiled_kernels_match_their_python_source(panda, tmp_path):
+@pytest.mark.parametrize("integrator", ["fast", "symplectic"])
+def test_compiled_kernels_match_their_python_source(panda, tmp_path, integrator):
     """The same short run with NUMBA_DISABLE_JIT=1 (every kernel interpreted as plain
     Python on numpy floats) in a subprocess agrees to 1e-12."""
     out = tmp_path / "nojit.npz"
@@ -204,7 +205,8 @@ def test_compiled_kernels_match_their_python_source(panda, tmp_path):
         f"""
         import numpy as np, fjr_pin as fp, tests.test_fast_path as t
         arm = fp.RobotArm.from_name("panda")
-        r = t._run(arm, True, 0.03, observers=t._observers(arm, matched=True))
+        r = t._run(arm, True, 0.03, observers=t._observers(arm, matched=True),
+                   integrator={integrator!r})
         np.savez({str(out)!r}, **r.signals)
         """
     )
@@ -212,9 +214,39 @@ def test_compiled_kernels_match_their_python_source(panda, tmp_path):
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     subprocess.run([sys.executable, "-c", script], check=True, env=env, cwd=root, timeout=300)
     ref = np.load(out)
-    r = _run(panda, True, 0.03, observers=_observers(panda, matched=True))
+    r = _run(panda, True, 0.03, observers=_observers(panda, matched=True), integrator=integrator)
     for key in r.signals:
         np.testing.assert_allclose(r.signals[key], ref[key], rtol=TOL, atol=TOL, err_msg=key)
+
+
+@pytest.mark.parametrize("case", ["panda_lugre", "rigid_2r_coulomb", "pendulum_rigid"])
+def test_compiled_symplectic_matches_the_python_symplectic_step(case, panda, planar_2r, pendulum):
+    """integrator="symplectic" in the compiled loop (kick in the kernel, the drift's
+    fixed point on M(q⁺) driven from Python) equals the Python loop's symplectic_step:
+    a flexible panda with LuGre and both observers, a rigid 2R arm with set-valued
+    Coulomb friction, a rigid pendulum."""
+    if case == "panda_lugre":
+        kw = dict(plant=_lugre_plant(panda), t_final=0.3)
+        arm = panda
+    elif case == "rigid_2r_coulomb":
+        arm = planar_2r
+        kw = dict(
+            plant=RigidPlant(arm, friction=CoulombViscous(1.0, 0.4)), observers=[],
+            controller=JointPDGravity(50.0, 5.0, [0.2, 0.0]), q0=[0.7854, -np.pi / 2],
+            t_final=0.5,
+        )  # fmt: skip
+    else:
+        arm = pendulum
+        kw = dict(
+            plant=RigidPlant(arm), observers=[MomentumObserver(arm, 1e-3, 50.0, torque="motor")],
+            controller=JointPDGravity(5.0, 0.5, [0.4]), q0=[0.0], t_final=0.5,
+        )  # fmt: skip
+    t_final = kw.pop("t_final")
+    fast = _run(arm, True, t_final, integrator="symplectic", **dict(kw))
+    slow = _run(arm, False, t_final, integrator="symplectic", **dict(kw))
+    assert fast.meta["compiled"] and not slow.meta["compiled"]
+    _assert_same(fast, slow)
+    assert np.abs(fast.q - fast.q[0]).max() > 1e-2  # it moved
 
 
 # ---------------------------------------------------------------------- accuracy

@@ -287,16 +287,21 @@ def test_reference_solver_conserves_energy(panda_fjr):
 
 
 @pytest.mark.slow
-def test_symplectic_scheme_energy_has_no_secular_drift(panda_fjr):
+@pytest.mark.parametrize("compiled", [False, True])
+def test_symplectic_scheme_energy_has_no_secular_drift(panda_fjr, compiled):
     """The momentum-form symplectic step over 10 s: energy error bounded, no linear trend.
 
     A symplectic first-order scheme has an O(h) energy *oscillation* but no drift, so
     the linear trend over the run (slope·T) and the change of the mean error from the
     first to the last second must both stay below the spread (std) of the
     oscillation. (The reference solver conserves E, test above, so any trend is the
-    scheme's.) Measured: slope ≈ −0.006 J/s, means 0.46 / 0.47 J, std 0.64 J.
+    scheme's.) Measured: slope ≈ −0.006 J/s, means 0.46 / 0.47 J, std 0.64 J. The
+    compiled loop runs the same step (zero torque from a MotorPD with zero gains).
     """
-    r = fp.simulate(panda_fjr, Zero(), 10.0, integrator="symplectic", **START_PANDA)
+    ctl = fp.MotorPD(0.0, 0.0, np.zeros(7), feedforward="none") if compiled else Zero()
+    r = fp.simulate(panda_fjr, ctl, 10.0, integrator="symplectic", compiled=compiled, **START_PANDA)
+    assert r.meta["compiled"] is compiled
+    assert np.abs(r.tau_m).max() == 0.0
     t = r.t
     dE = energies(r, panda_fjr) - panda_fjr.energy(panda_fjr.initial_state(**START_PANDA))["total"]
     assert np.all(np.isfinite(dE))
