@@ -20,7 +20,9 @@ and noisy). Measured:
     after mj_step); the same MotorPD in a Python loop calling ``mj_step``, no
     observers (they would only add cost on the MuJoCo side).
 
-Also: cost per step against the number of joints (planar 2R, UR5, panda, a generated
+Also: the same step with ``integrator="symplectic"`` (momentum-form symplectic Euler,
+compiled too: ~4-5 extra CRBA calls per step for its implicit drift); cost per step
+against the number of joints (planar 2R, UR5, panda, a generated
 20-joint chain) and against the horizon; a batch of 64 runs with different gains through
 ``fjr_pin.sweep`` (2 worker processes), as throughput per core; the first call's compile time
 in a fresh process with empty caches, and with the caches warm.
@@ -102,12 +104,12 @@ def run_fjr(arm, t_final, kp=KP, kd=KD, compiled="auto"):
     return fp.simulate(plant, ctl(kp, kd), t_final, DT, q0=q0, observers=obs(), compiled=compiled)
 
 
-def time_fjr(arm, t_final) -> float:
+def time_fjr(arm, t_final, integrator="fast") -> float:
     """µs per step of one simulate() call (wall time of the whole call)."""
     plant, ctl, obs, q0, _ = scenario(arm)
     c, o = ctl(), obs()
     t0 = time.perf_counter()
-    r = fp.simulate(plant, c, t_final, DT, q0=q0, observers=o)
+    r = fp.simulate(plant, c, t_final, DT, q0=q0, observers=o, integrator=integrator)
     el = time.perf_counter() - t0
     assert r.meta["compiled"], "the benchmark scenario must run the compiled loop"
     return el / (len(r.t) - 1) * 1e6
@@ -341,18 +343,22 @@ def main(argv=None) -> dict:
     panda = load_arm("panda")
     run_fjr(panda, 0.01)  # warm: load the cached kernels in this process
     time_mujoco(panda, 0.01)
-    floor, step, mj, mj_only = [], [], [], []
+    plant, ctl, obs, q0, _ = scenario(panda)
+    fp.simulate(plant, ctl(), 0.01, DT, q0=q0, observers=obs(), integrator="symplectic")
+    floor, step, mj, mj_only, symp = [], [], [], [], []
     for _ in range(args.rounds):
         floor.append(time_floor(panda, 5000))
         step.append(time_fjr(panda, T))
         mj.append(time_mujoco(panda, T))
         mj_only.append(time_mj_step_only(panda, 5000))
+        symp.append(time_fjr(panda, T, integrator="symplectic"))
     med = statistics.median
     res.update(
         floor_us=med(floor),
         step_us=med(step),
         mujoco_us=med(mj),
         mujoco_mj_step_only_us=med(mj_only),
+        symplectic_step_us=med(symp),
     )
     res["ratio_to_floor"] = res["step_us"] / res["floor_us"]
     res["ratio_to_mujoco"] = res["step_us"] / res["mujoco_us"]
@@ -413,6 +419,10 @@ def print_table(res) -> None:
         f"  {'(c) MuJoCo loop (PD + LuGre from Python + mj_step)':52s} {res['mujoco_us']:8.2f} us"
     )
     print(f"  {'    of which mj_step alone':52s} {res['mujoco_mj_step_only_us']:8.2f} us")
+    print(
+        f"  {'(b) with integrator=symplectic (no energy drift)':52s} "
+        f"{res['symplectic_step_us']:8.2f} us"
+    )
     print(f"  ratio_to_floor  {res['ratio_to_floor']:.2f}   (target <= 2.0)")
     print(f"  ratio_to_mujoco {res['ratio_to_mujoco']:.2f}   (target < 1.0)")
     print(f"  realtime_factor {res['realtime_factor']:.0f}    (target >= 100)")
