@@ -24,6 +24,8 @@ KERNEL_FILES = (
     _HERE / "fast.py",
     _HERE.parent / "observers" / "momentum.py",
     _HERE.parent / "observers" / "friction_observers.py",
+    _HERE.parent / "observers" / "filters.py",
+    _HERE.parent / "observers" / "dob.py",
 )
 
 

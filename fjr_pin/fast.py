@@ -479,6 +479,9 @@ def _sources_digest(modules) -> str:
             h.update(Path(path).read_bytes())
     h.update(numba.__version__.encode())
     h.update(sys.version.encode())
+    from ._jit import fingerprint  # every kernel file, callees of the components included
+
+    h.update(fingerprint().encode())
     _DIGESTS[key] = digest = h.hexdigest()[:16]
     return digest
 

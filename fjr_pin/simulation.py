@@ -88,7 +88,8 @@ def simulate(
         Pinocchio calls and one numba kernel per step) when the configuration allows
         it — integrator "fast" or "symplectic", substeps = 1, ideal sensors, a built-in plant and
         friction model, and a controller and observers that provide ``compiled_spec``
-        (JointPDGravity, MotorPD, the friction observers, MomentumObserver) — and the
+        (JointPDGravity, MotorPD, the friction observers, MomentumObserver,
+        DisturbanceObserver unless its nominal model is a separate arm) — and the
         Python loop otherwise (e.g. a user-written controller). Both run the same
         compiled equations and give the same results. ``False`` forces the Python
         loop; ``True`` requires the compiled loop (ParameterError with the reason if

@@ -68,13 +68,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from fjr_pin.arm import RobotArm
 from fjr_pin.errors import ParameterError
+from fjr_pin.fast import call_observer_kernel, observer_outputs
 from fjr_pin.protocols import StepData
 from fjr_pin.validation import joint_vector, positive_scalar
 
-from .filters import DiscreteLTIFilter
+from .filters import DiscreteLTIFilter, lti_step_into
 
 __all__ = ["DisturbanceObserver", "NominalMomentum", "MODES", "SIDES"]
 
@@ -266,6 +268,64 @@ def check_q_filter(q_filter, dt: float, who: str) -> DiscreteLTIFilter:
     return q_filter
 
 
+#: Nominal-model codes of the DOB kernel's parameter vector.
+KIND_MODEL, KIND_INERTIA = 0.0, 1.0
+
+
+@njit(cache=True)
+def dob_kernel(k, dt, M, C, g, q, dq, theta, dtheta, tau_j, tau_m_prev, par, st, out):
+    """One sample of the momentum-form DOB (module doc, eqs. 1-2), compiled-observer protocol.
+
+    par = [kind, side, mass scale s, compensate, read after, order, D, J_n (n),
+    Φ (order², row-major), B (order), C (order)]; st = [fresh, p_{k−1} (n), n_{k−1} (n),
+    filter state X (order·n, row-major (order, n)), scratch (order + n)];
+    out = [d̂, r, p] (+ [tau_comp = d̂] when compensating). M, C, g are the nominal
+    model's terms at the measured state (kind "model"); J_n is the constant inertia
+    (kind "inertia", link: p = J_n q̇, n = 0; motor: p = J_n θ̇, n = −τ_j).
+    """
+    n = q.shape[0]
+    kind, motor, s = par[0], par[1] != 0.0, par[2]
+    compensate, read_after, order = par[3] != 0.0, par[4] != 0.0, int(par[5])
+    Dd = par[6]
+    J = par[7 : 7 + n]
+    a = 7 + n
+    Phi = par[a : a + order * order].reshape((order, order))
+    a += order * order
+    B = par[a : a + order]
+    Cd = par[a + order : a + 2 * order]
+    p_prev, n_prev = st[1 : 1 + n], st[1 + n : 1 + 2 * n]
+    b = 1 + 2 * n
+    X = st[b : b + order * n].reshape((order, n))
+    tmp = st[b + order * n : b + order * n + order]
+    nn = st[b + order * n + order : b + order * n + order + n]
+    d_hat, r, p = out[0:n], out[n : 2 * n], out[2 * n : 3 * n]
+    for i in range(n):
+        if kind == KIND_INERTIA:
+            if motor:
+                p[i], nn[i] = J[i] * dtheta[i], -tau_j[i]
+            else:
+                p[i], nn[i] = J[i] * dq[i], 0.0
+        else:  # the rigid-body model: p = s M q̇, n = s (Cᵀq̇ − g)
+            sp, sc = 0.0, 0.0
+            for j in range(n):
+                sp += M[i, j] * dq[j]
+                sc += C[j, i] * dq[j]
+            p[i], nn[i] = sp, sc - g[i]
+            if s != 1.0:
+                p[i], nn[i] = s * p[i], s * nn[i]
+    for i in range(n):
+        if st[0] != 0.0:  # k = 0: no interval has elapsed
+            r[i] = 0.0
+        else:
+            r[i] = (p[i] - p_prev[i]) / dt - tau_m_prev[i] - 0.5 * (nn[i] + n_prev[i])
+    st[0] = 0.0
+    lti_step_into(Phi, B, Cd, Dd, X, r, d_hat, tmp, read_after)
+    for i in range(n):
+        p_prev[i], n_prev[i] = p[i], nn[i]
+        if compensate:
+            out[3 * n + i] = d_hat[i]
+
+
 class DisturbanceObserver:
     """Momentum-form disturbance observer d̂ = Q(P_n⁻¹y − u), report eqs. (1)-(8).
 
@@ -318,46 +378,63 @@ class DisturbanceObserver:
         self.name = _check_name(name)
         self.model = NominalMomentum(nominal, side, mass_scale)
         self.side = self.model.side
-        self._filter: DiscreteLTIFilter | None = None
-        self._p_prev = None
-        self._n_prev = None
-        self._fresh = True
+        self._par = None
+        self._st = None
+        self._names = ("d_hat", "residual", "p") + (("tau_comp",) if mode == "compensate" else ())
 
     def reset(self, step: StepData) -> None:
         """Start a run at ``step``: check the joint count, zero the filter (d̂_0 = 0)."""
         self.model.bind(step)
         n = self.model.nv
-        q = self.q_filter
-        self._filter = DiscreteLTIFilter(q.num, q.den, self.dt, n, q.method)
-        self._read_after = q.method == "zoh"
-        self._p_prev, self._n_prev = self.model.evaluate(step)
-        self._fresh = True
+        f = DiscreteLTIFilter(
+            self.q_filter.num, self.q_filter.den, self.dt, n, self.q_filter.method
+        )
+        order = f.Phi.shape[0]
+        m = self.model
+        J = m._J if m.kind == "inertia" else np.ones(n)
+        self._par = np.concatenate(
+            [
+                [KIND_INERTIA if m.kind == "inertia" else KIND_MODEL, float(m.side == "motor")],
+                [m.mass_scale, float(self.mode == "compensate"), float(f.method == "zoh")],
+                [float(order), f.D],
+                J,
+                np.ascontiguousarray(f.Phi).ravel(),
+                f.B,
+                f.C,
+            ]
+        )
+        # st = [fresh, p_{k−1}, n_{k−1}, X (order x n), scratch (order + n)]
+        self._st = np.zeros(1 + 2 * n + order * n + order + n)
+        self._st[0] = 1.0
+
+    def _terms(self, step: StepData):
+        """The model terms the kernel reads: the loop's, or the nominal arm's own."""
+        if self.model.kind == "arm":
+            return self.model._arm.terms(step.meas.q, step.meas.dq)
+        return step.terms
 
     def update(self, step: StepData) -> dict[str, np.ndarray]:
         """Advance to t_k: residual (eq. 1 of the module doc), filter, outputs."""
-        if self._filter is None:
+        if self._st is None:
             raise ParameterError(
                 f"{self.name}: update() before reset(). Fix: run it through fjr_pin.simulate "
                 "or call reset(first_step) first."
             )
-        p, n = self.model.evaluate(step)
-        if self._fresh:  # k = 0: no interval has elapsed
-            r = np.zeros(self.model.nv)
-            self._fresh = False
-        else:
-            u = step.tau_m_prev
-            r = (p - self._p_prev) / self.dt - u - 0.5 * (n + self._n_prev)
-        f = self._filter
-        if self._read_after:
-            f.update(r)
-            d_hat = f.C @ f.state
-        else:
-            d_hat = f.update(r)
-        self._p_prev, self._n_prev = p, n
-        out = {"d_hat": d_hat, "residual": r, "p": p}
-        if self.mode == "compensate":
-            out["tau_comp"] = d_hat
-        return out
+        return call_observer_kernel(
+            dob_kernel, step, self._terms(step), self.dt, self._par, self._st, self._names
+        )
+
+    def compiled_spec(self):
+        """(kernel, par, st, output names) for the compiled loop; None (the Python loop)
+        for a separate nominal arm, whose terms need Pinocchio calls of their own."""
+        if self._st is None or self.model.kind == "arm":
+            return None
+        return dob_kernel, self._par, self._st.copy(), list(self._names)
+
+    def compiled_sync(self, st, out, k) -> None:
+        """Take the state back from a compiled run that ended at step k."""
+        self._st[:] = st
+        self._last = observer_outputs(self._names, out)
 
     def __repr__(self) -> str:
         return (

@@ -69,6 +69,7 @@ from __future__ import annotations
 from math import comb
 
 import numpy as np
+from numba import njit
 from scipy import linalg, signal
 
 from fjr_pin.errors import ParameterError
@@ -80,7 +81,39 @@ __all__ = [
     "DiscreteLTIFilter",
     "LowPassFilter",
     "binomial_31",
+    "lti_step_into",
 ]
+
+
+@njit(cache=True)
+def lti_step_into(Phi, B, Cd, Dd, X, x, y, tmp, read_after):
+    """One sample of the delta-form state space on every channel (column) of X.
+
+    X (order, nv) is advanced in place, X ← X + Φ X + B x; y = C X + D x is read
+    before the update, or (``read_after``) C X after it (the ZOH DOB's read-out).
+    tmp (order,) is scratch. The one implementation of :meth:`DiscreteLTIFilter.update`
+    and of the Q-filter inside the compiled DOB kernel.
+    """
+    order, nv = X.shape
+    for j in range(nv):
+        if not read_after:
+            s = 0.0
+            for i in range(order):
+                s += Cd[i] * X[i, j]
+            y[j] = s + Dd * x[j] if Dd != 0.0 else s
+        for i in range(order):
+            s = 0.0
+            for m in range(order):
+                s += Phi[i, m] * X[m, j]
+            tmp[i] = s + B[i] * x[j]
+        for i in range(order):
+            X[i, j] += tmp[i]
+        if read_after:
+            s = 0.0
+            for i in range(order):
+                s += Cd[i] * X[i, j]
+            y[j] = s
+
 
 #: The discretisation methods every filter accepts.
 METHODS = ("backward_euler", "tustin", "zoh")
@@ -251,10 +284,8 @@ class DiscreteLTIFilter:
             self._x_ss = None
 
         # Per-step buffers (no allocation in update() except the returned output).
-        self._B_col = Bd[:, None].copy()
         self._X = np.zeros((q, self._nv))
-        self._tmp = np.zeros((q, self._nv))
-        self._tmp2 = np.zeros((q, self._nv))
+        self._tmp = np.zeros(q)
         self._y = np.zeros(self._nv)
 
     # ----------------------------------------------------------------- description
@@ -416,15 +447,9 @@ class DiscreteLTIFilter:
 
         y_k = C X_k + D x_k;  X_{k+1} = X_k + Φ X_k + B x_k.
         """
-        x = state_vector(x, self._nv, "x")
-        X = self._X
-        y = self._Cd @ X
-        if self._Dd != 0.0:
-            y += self._Dd * x
-        np.matmul(self._Phi, X, out=self._tmp)
-        np.multiply(self._B_col, x, out=self._tmp2)
-        self._tmp += self._tmp2
-        X += self._tmp
+        x = np.ascontiguousarray(state_vector(x, self._nv, "x"), dtype=float)
+        y = np.empty(self._nv)
+        lti_step_into(self._Phi, self._Bd, self._Cd, self._Dd, self._X, x, y, self._tmp, False)
         self._y = y
         return y
 

@@ -340,3 +340,55 @@ def test_kernels_stay_in_bounds_under_numba_boundscheck(tmp_path):
     )  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.strip().endswith("ok")
+
+
+# ---------------------------------------------------------------------- the compiled DOB
+def _dob_case(case, planar_2r, panda):
+    from observers import DisturbanceObserver, LowPassFilter, binomial_31
+
+    lugre2 = LuGre(sigma0=100.0, sigma1=10.0, sigma2=0.4, fc=1.0, fs=1.5, vs=0.001)
+    if case.startswith("2r"):
+        arm = planar_2r
+        plant = RigidPlant(arm, friction=lugre2)
+        q_filter = {
+            "2r_lpf_tustin": LowPassFilter(0.01, 1e-3, 1),
+            "2r_q31_zoh": binomial_31(0.01, 1e-3, 1, method="zoh"),
+            "2r_lpf_be_scaled": LowPassFilter(0.01, 1e-3, 1, method="backward_euler"),
+        }[case]
+        dob = DisturbanceObserver(1e-3, q_filter, mass_scale=0.9 if "scaled" in case else 1.0)
+        ctl = JointPDGravity(50.0, 5.0, [0.2, 0.0])
+        return arm, dict(plant=plant, controller=ctl, observers=[dob], q0=[0.7854, -np.pi / 2])
+    arm = panda  # the friction DOB on the motors of a flexible arm (side="motor", B_n)
+    dob = DisturbanceObserver(1e-3, LowPassFilter(0.005, 1e-3, 1), nominal=B_PANDA, side="motor")
+    return arm, dict(
+        plant=_lugre_plant(panda), observers=[dob, MomentumObserver(panda, 1e-3, 50.0)]
+    )
+
+
+@pytest.mark.parametrize("case", ["2r_lpf_tustin", "2r_q31_zoh", "2r_lpf_be_scaled", "panda_motor"])
+def test_compiled_dob_matches_the_python_dob(case, planar_2r, panda):
+    """The DOB runs in the compiled loop (one kernel, also what its update() calls):
+    link side with the plant's terms (exact or mass-scaled), 1st/3rd-order Q with each
+    discretisation, and the motor-side friction DOB; bit-identical to the Python loop,
+    with a compensation that really acts (|tau_comp| > 0.1 N·m)."""
+    arm, kw = _dob_case(case, planar_2r, panda)
+    fast = _run(arm, True, 1.0, **dict(kw))
+    slow = _run(arm, False, 1.0, **dict(kw))
+    assert fast.meta["compiled"] and not slow.meta["compiled"]
+    _assert_same(fast, slow)
+    assert np.abs(fast.signals["dob.tau_comp"]).max() > 0.1
+
+
+def test_dob_with_a_separate_nominal_arm_stays_on_the_python_loop(planar_2r):
+    """A nominal RobotArm needs its own Pinocchio calls: compiled='auto' runs the Python
+    loop, compiled=True says why."""
+    from observers import DisturbanceObserver, LowPassFilter
+
+    def run(compiled):
+        dob = DisturbanceObserver(1e-3, LowPassFilter(0.01, 1e-3, 1), nominal=planar_2r)
+        ctl = JointPDGravity(50.0, 5.0, [0.2, 0.0])
+        return fp.simulate(RigidPlant(planar_2r), ctl, 0.05, observers=[dob], compiled=compiled)
+
+    assert run("auto").meta["compiled"] is False
+    with pytest.raises(ParameterError, match="declined"):
+        run(True)
