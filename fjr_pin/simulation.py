@@ -203,6 +203,9 @@ def simulate(
         if run is not None:
             status, k = run.run(x, loads, arm, dt, bar)
             t = k * dt
+            for j, o in enumerate(observers):  # their state at the last step run, as the
+                c0, c1 = run.out_cols[j]  # Python loop leaves it (also when stopping early)
+                o.compiled_sync(run.obs_state(j).copy(), run.R[k, c0:c1].copy(), k)
             if status == fast.STATUS_BAD_COMMAND:
                 tau_c = run.V[fast.V_TAU_C].copy()
                 raise DivergenceError(
@@ -218,9 +221,6 @@ def simulate(
             x = run.x.copy()
             rec = run.signals(plant)
             rec["tau_f"][n_steps] = _continuous_friction(plant, x)
-            for j, o in enumerate(observers):
-                c0, c1 = run.out_cols[j]
-                o.compiled_sync(run.obs_state(j).copy(), run.R[n_steps, c0:c1].copy(), n_steps)
             if bar is not None:
                 bar.update(n_steps - bar.n)
         if run is None:

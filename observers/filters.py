@@ -426,7 +426,7 @@ class DiscreteLTIFilter:
         """
         if x0 is None:
             self._X[:] = 0.0
-            self._y[:] = 0.0
+            self._y = np.zeros(self._nv)  # a new array: an output handed out stays intact
             return
         x0 = joint_vector(x0, self._nv, "x0")
         if self._x_ss is None:
@@ -437,7 +437,7 @@ class DiscreteLTIFilter:
                     "(zero state) instead."
                 )
             self._X[:] = 0.0
-            self._y[:] = 0.0
+            self._y = np.zeros(self._nv)
             return
         np.multiply(self._x_ss[:, None], x0[None, :], out=self._X)
         self._y = self._Cd @ self._X + self._Dd * x0

@@ -392,3 +392,24 @@ def test_dob_with_a_separate_nominal_arm_stays_on_the_python_loop(planar_2r):
     assert run("auto").meta["compiled"] is False
     with pytest.raises(ParameterError, match="declined"):
         run(True)
+
+
+def test_observer_state_after_a_divergence_is_the_python_loops(planar_2r):
+    """A run stopped by divergence leaves each observer where the Python loop leaves it
+    (its state at the step that diverged), so inspecting it after the error agrees."""
+    from observers import DisturbanceObserver, LowPassFilter
+
+    q0 = np.array([0.3, -0.5])
+    states = []
+    for compiled in (True, False):
+        dob = DisturbanceObserver(1e-3, LowPassFilter(0.01, 1e-3, 2))
+        mo = MomentumObserver(planar_2r, 1e-3, 50.0, torque="motor")
+        with pytest.raises(DivergenceError) as info:
+            fp.simulate(RigidPlant(planar_2r), JointPDGravity(1e5, 5e2, q0 * 0.5), 0.3, q0=q0,
+                        observers=[dob, mo], compiled=compiled)  # fmt: skip
+        states.append((info.value.time, dob._st.copy(), mo._st.copy()))
+    (t1, d1, m1), (t2, d2, m2) = states
+    assert t1 == t2 and t1 < 0.3
+    assert d1[0] == 0.0 and np.abs(d1).max() > 1.0  # the DOB had run, not its reset state
+    np.testing.assert_array_equal(d1, d2)
+    np.testing.assert_array_equal(m1, m2)

@@ -509,3 +509,15 @@ def test_bad_inputs_at_run_time():
         q.reset(np.zeros(4))
     with pytest.raises(ParameterError, match=r"xs: expected shape \(N, 3\).*got shape \(10,\)"):
         q.run(np.zeros(10))
+
+
+def test_an_output_handed_out_survives_reset():
+    """update() returns a new array: a later reset() must not zero it in place."""
+    f = LowPassFilter(0.02, 1e-3, 3)
+    f.reset()
+    a = f.update([1.0, 2.0, 3.0])
+    kept = a.copy()
+    f.reset()
+    f.reset(np.array([1.0, 1.0, 1.0]))
+    np.testing.assert_array_equal(a, kept)
+    assert np.all(kept > 0)
