@@ -54,6 +54,8 @@ from numba.extending import intrinsic
 from .plant import (
     drift_iteration_into,
     flexible_step_into,
+    held_joints_into,
+    hold_check_into,
     joint_torque_into,
     kick_torque_into,
     rigid_step_into,
@@ -148,8 +150,9 @@ def cache_dir() -> Path:
     I_NOBS,
     I_SYMP,
     I_ZERO_NN,
+    I_DRIFT_NN,
     I_OBS,
-) = range(23)
+) = range(24)
 #: Per observer, 7 entries from I_OBS: par, par end, st, st end, out col, out end, comp col.
 OBS_STRIDE = 7
 #: Vectors of length n in block V, in this order.
@@ -169,8 +172,11 @@ OBS_STRIDE = 7
     V_P,
     V_V_NEW,
     V_ZERO,
-) = range(15)
-N_VECTORS = 15
+    V_HELD,
+    V_DRIFT_RHS,
+    V_TAU_F_KICK,
+) = range(18)
+N_VECTORS = 18
 #: Recording columns (multiples of n): q, dq, tau_m, tau_c, tau_f, tau_ext, theta, dtheta, tau_j.
 REC_KEYS = ("q", "dq", "tau_m", "tau_c", "tau_f", "tau_ext", "theta", "dtheta", "tau_j")
 #: F[0] = dt, F[1] = max_velocity; blocks start at F_HEAD.
@@ -334,6 +340,10 @@ def step_tail(k, M, C, g, F, I, R):
         rec[4 * n + i] = tau_f[i]
     if symplectic:
         symmetric_matvec_into(M, x_new[n : 2 * n], vec(F, I, V_P))
+        held_joints_into(I[I_FKIND], ft, I[I_FLEX] != 0, x_new[n : 2 * n], vec(F, I, V_HELD))
+        kick = vec(F, I, V_TAU_F_KICK)
+        for i in range(n):
+            kick[i] = tau_f[i]
         return STATUS_DRIFT  # the driver iterates step_drift with M(q⁺), then step_finish
     return step_commit(F, I)
 
@@ -363,11 +373,30 @@ def step_drift(p):
     x_new = F[I[I_XN] : I[I_XN] + nx]
     rows, cols = step_work_shape(n)
     work = F[I[I_WORK] : I[I_WORK] + rows * cols].reshape((rows, cols))
+    A = F[I[I_DRIFT_NN] : I[I_DRIFT_NN] + n * n].reshape((n, n))
     done = drift_iteration_into(
         M, vec(F, I, V_P), x[0:n], F[0], x_new[0:n], vec(F, I, V_V_NEW), vec(F, I, V_ZERO),
-        work[6 : 6 + n, :n], DRIFT_TOL,
+        work[6 : 6 + n, :n], DRIFT_TOL, vec(F, I, V_HELD), A, vec(F, I, V_DRIFT_RHS),
     )  # fmt: skip
     return 1 if done else 0
+
+
+@njit(cache=True)
+def step_hold(k, p):
+    """After a drift: the held joints' friction (recorded at step k), or their release
+    (:func:`fjr_pin.plant.hold_check_into`); 1 when one was released (drift again)."""
+    M, C, g, F, I, R = step_buffers(p)
+    n = I[I_N]
+    ft = F[I[I_FT] : I[I_FT] + 6 * n].reshape((6, n))
+    tau_f = vec(F, I, V_TAU_F)
+    released = hold_check_into(
+        M, vec(F, I, V_P), vec(F, I, V_V_NEW), F[0], vec(F, I, V_HELD),
+        vec(F, I, V_TAU_F_KICK), ft, tau_f,
+    )  # fmt: skip
+    rec = R[k]
+    for i in range(n):
+        rec[4 * n + i] = tau_f[i]
+    return 1 if released else 0
 
 
 @njit(cache=True)
@@ -575,6 +604,7 @@ class CompiledRun:
         rows, cols = step_work_shape(n)
         alloc("work", rows * cols)
         alloc("zero_nn", n * n)
+        alloc("drift_nn", n * n)
         alloc("cpar", cpar.size)
         alloc("cst", cst.size)
         alloc("ref", ref.size)
@@ -601,6 +631,7 @@ class CompiledRun:
         I[I_REF] = blocks["ref"][0]
         I[I_COL_Z], I[I_NOBS] = base, len(obs_specs)
         I[I_SYMP], I[I_ZERO_NN] = int(integrator == "symplectic"), blocks["zero_nn"][0]
+        I[I_DRIFT_NN] = blocks["drift_nn"][0]
         self.symplectic = integrator == "symplectic"
         for j, (_, par, st, onames) in enumerate(obs_specs):
             b = I_OBS + OBS_STRIDE * j
@@ -691,9 +722,12 @@ class CompiledRun:
                 status = step_kernel(k, p)
                 if status != STATUS_DRIFT:
                     return status
-                for _ in range(DRIFT_MAX_ITERATIONS):
-                    crba(model, data, q_new)
-                    if step_drift(p):
+                while True:  # again without a joint its friction cannot hold
+                    for _ in range(DRIFT_MAX_ITERATIONS):
+                        crba(model, data, q_new)
+                        if step_drift(p):
+                            break
+                    if not step_hold(k, p):
                         break
                 return step_finish(p)
 

@@ -144,13 +144,44 @@ def kick_torque_into(C, v, tau_ext, out):
 
 
 @njit(cache=True)
-def drift_iteration_into(M, p, q, h, q_new, v_new, zero, L, tol):
+def held_joints_into(fkind, ftable, flexible, v_kick, held):
+    """held_i = 1 where the kick left a link joint stuck by set-valued friction.
+
+    Exact-sign Coulomb/Stribeck friction on a rigid arm sticks a joint with q̇⁺ = 0
+    exactly (:func:`fjr_pin.friction.friction_solve_joint`); the drift must keep it
+    there. A flexible plant's friction acts on the motors, never on the link joints the
+    drift moves.
+    """
+    sticky = (not flexible) and friction_is_set_valued(fkind, ftable)
+    for i in range(held.shape[0]):
+        held[i] = 1.0 if sticky and ftable[5, i] == 0.0 and v_kick[i] == 0.0 else 0.0
+
+
+@njit(cache=True)
+def drift_iteration_into(M, p, q, h, q_new, v_new, zero, L, tol, held, A, rhs):
     """One fixed-point iteration of the symplectic drift q⁺ = q + h M(q⁺)⁻¹ p.
 
-    M is M(q_new) [kg·m²]; v_new and q_new are updated in place. True when q_new moved
-    by at most tol·(1 + max|q|) [rad] (converged).
+    M is M(q_new) [kg·m²]; v_new and q_new are updated in place. Joints with held_i = 1
+    (stuck in the kick, :func:`held_joints_into`) keep q̇⁺ = 0: the free ones solve
+    M_ff(q⁺) q̇_f⁺ = p_f, the held ones' momentum being taken by the friction (A, rhs:
+    scratch (n, n) and (n,)). True when q_new moved by at most tol·(1 + max|q|) [rad].
     """
-    spd_solve_into(M, zero, p, v_new, L)
+    n = q.shape[0]
+    any_held = False
+    for i in range(n):
+        if held[i] != 0.0:
+            any_held = True
+    if any_held:
+        for i in range(n):
+            rhs[i] = 0.0 if held[i] != 0.0 else p[i]
+            for j in range(i, n):
+                if i == j:
+                    A[i, i] = 1.0 if held[i] != 0.0 else M[i, i]
+                else:
+                    A[i, j] = 0.0 if held[i] != 0.0 or held[j] != 0.0 else M[i, j]
+        spd_solve_into(A, zero, rhs, v_new, L)
+    else:
+        spd_solve_into(M, zero, p, v_new, L)
     change, qmax = 0.0, 0.0
     for i in range(q.shape[0]):
         q_next = q[i] + h * v_new[i]
@@ -158,6 +189,34 @@ def drift_iteration_into(M, p, q, h, q_new, v_new, zero, L, tol):
         qmax = max(qmax, abs(q[i]))
         q_new[i] = q_next
     return change <= tol * (1.0 + qmax)
+
+
+@njit(cache=True)
+def hold_check_into(M, p, v_new, h, held, tau_f_kick, ftable, tau_f):
+    """After the drift: the friction that held each held joint, or its release.
+
+    Keeping q̇_i⁺ = 0 while the drift moves the other joints takes, beyond the kick's
+    friction F_kick = −tau_f_kick, the momentum p_i − (M(q⁺) q̇⁺)_i: the joint's
+    friction over the step is F_i = F_kick,i + (p_i − (M(q⁺) q̇⁺)_i)/h [N·m]. Where
+    |F_i| <= F_s,i it sticks and tau_f_i = −F_i; where not, the friction cannot hold
+    it and it is released (held_i = 0, tau_f_i = the kick's). True if any was released.
+    """
+    released = False
+    n = p.shape[0]
+    for i in range(n):
+        tau_f[i] = tau_f_kick[i]
+        if held[i] == 0.0:
+            continue
+        s = 0.0
+        for j in range(n):
+            s += M[min(i, j), max(i, j)] * v_new[j]
+        F = -tau_f_kick[i] + (p[i] - s) / h
+        if abs(F) <= ftable[1, i]:
+            tau_f[i] = -F
+        else:
+            held[i] = 0.0
+            released = True
+    return released
 
 
 @njit(cache=True)
@@ -315,7 +374,10 @@ class _PlantBase:
         implicit M(q⁺) is what makes the map symplectic — with M(q) instead, a free
         panda's energy drifts by ≈ −2 J/s. Costs one CRBA per iteration (about 4–5
         for |M⁻¹| ~ 150 on the panda's wrist). With this step the report's momentum
-        observer (Euler form) is the exact discrete momentum balance.
+        observer (Euler form) is the exact discrete momentum balance. A link joint
+        the kick left stuck by set-valued (exact-sign Coulomb/Stribeck) friction stays
+        at q̇ = 0 through the drift while the friction it then needs is within F_s, and
+        that friction is what tau_f reports; beyond F_s it is released (it slips).
         """
         n = self.nv
         q = np.array(self.positions(x)[0], dtype=float)
@@ -333,13 +395,21 @@ class _PlantBase:
         q_new = np.array(x_new[L["q"]], dtype=float)
         model, data = self.arm.model, self.arm.data
         zero, v_new, factor = np.zeros(n), np.empty(n), np.empty((n, n))
-        for _ in range(max_iterations):
-            if drift_iteration_into(pin.crba(model, data, q_new), p, q, h, q_new, v_new, zero,
-                                    factor, tol):  # fmt: skip
+        held, A, rhs = np.empty(n), np.empty((n, n)), np.empty(n)
+        fkind, ftable = self._compiled_friction()
+        held_joints_into(fkind, ftable, self.flexible, np.ascontiguousarray(x_new[L["dq"]]), held)
+        tau_f_kick, tau_f = np.array(out.tau_f, dtype=float), np.empty(n)
+        while True:  # the drift; again without a joint its friction cannot hold
+            for _ in range(max_iterations):
+                M_new = pin.crba(model, data, q_new)
+                if drift_iteration_into(M_new, p, q, h, q_new, v_new, zero, factor, tol,
+                                        held, A, rhs):  # fmt: skip
+                    break
+            if not hold_check_into(data.M, p, v_new, h, held, tau_f_kick, ftable, tau_f):
                 break
         x_new[L["q"]] = q_new
         x_new[L["dq"]] = (q_new - q) / h
-        return x_new, out
+        return x_new, StepOutput(tau_f=tau_f, tau_j=out.tau_j)
 
     def _compiled_friction(self):
         """(kind, table) of the friction model for the compiled step (cached)."""

@@ -413,3 +413,40 @@ def test_observer_state_after_a_divergence_is_the_python_loops(planar_2r):
     assert d1[0] == 0.0 and np.abs(d1).max() > 1.0  # the DOB had run, not its reset state
     np.testing.assert_array_equal(d1, d2)
     np.testing.assert_array_equal(m1, m2)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_joint_held_by_coulomb_friction_stays_put_under_symplectic(planar_2r, compiled):
+    """Exact-sign Coulomb friction far above every coupling torque holds joint 1 while
+    joint 2 swings: the kick sticks it at q̇ = 0 exactly, and the implicit drift must
+    keep it there (solving only the free joints' M_ff(q⁺) q̇_f = p_f), as the fast step
+    does; before, M(q⁺) ≠ M(q) gave it mrad of creep."""
+    q0 = np.array([0.3, -0.5])
+    plant = RigidPlant(planar_2r, friction=CoulombViscous(np.array([1e3, 0.0]), 0.0))
+    r = fp.simulate(plant, JointPDGravity(1e-12, 0.0, q0), 1.0, q0=q0, dq0=[0.0, 3.0],
+                    integrator="symplectic", compiled=compiled)  # fmt: skip
+    assert r.meta["compiled"] is compiled
+    assert np.ptp(r.q[:, 1]) > 1.0  # joint 2 really swings, pulling on joint 1
+    assert np.all(r.q[:, 0] == q0[0]) and np.all(r.dq[:, 0] == 0.0)
+    # the friction that holds it is the one the fast step needs for the same job
+    ref = fp.simulate(plant, JointPDGravity(1e-12, 0.0, q0), 1.0, q0=q0, dq0=[0.0, 3.0])
+    assert np.abs(r.tau_f[:-1, 0]).max() > 1.0
+    np.testing.assert_allclose(r.tau_f[:-1, 0], ref.tau_f[:-1, 0], atol=0.05)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_symplectic_stick_slip_follows_the_fast_step(planar_2r, compiled):
+    """F_s = 2 N·m on joint 1 cannot hold it against the swinging joint 2 all the time:
+    it sticks and slips. The symplectic step releases a held joint when the friction it
+    needs exceeds F_s, so its stick fraction and motion match the fast step's to O(h)."""
+    q0 = np.array([0.3, -0.5])
+    plant = RigidPlant(planar_2r, friction=CoulombViscous(np.array([2.0, 0.0]), 0.0))
+    ctl = JointPDGravity(1e-12, 0.0, q0)
+    kw = dict(q0=q0, dq0=[0.0, 3.0])
+    sym = fp.simulate(plant, ctl, 1.0, integrator="symplectic", compiled=compiled, **kw)
+    ref = fp.simulate(plant, ctl, 1.0, **kw)
+    stuck, stuck_ref = np.mean(sym.dq[:, 0] == 0.0), np.mean(ref.dq[:, 0] == 0.0)
+    assert 0.1 < stuck_ref < 0.9  # really stick-slip
+    assert abs(stuck - stuck_ref) < 0.02
+    np.testing.assert_allclose(sym.q[:, 0], ref.q[:, 0], atol=5e-3)
+    assert np.abs(sym.tau_f[:-1, 0]).max() <= 2.0 + 1e-12  # never beyond F_s
