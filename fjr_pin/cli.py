@@ -342,6 +342,40 @@ def add_run_command(subparsers) -> None:
     p.set_defaults(func=run_run)
 
 
+def _takes_progress(mod) -> bool:
+    import inspect
+
+    return "progress" in inspect.signature(mod.run).parameters
+
+
+def _scenario_options(args: argparse.Namespace, verb: str, usage: str, make_parser):
+    """(scenario module, parsed options) of ``fjr-pin VERB NAME ...``, or the exit
+    status to return (help asked: 0; no or an unknown NAME, bad options: 2)."""
+    sims = _sims()
+    names = sims.available_scenarios()
+    asked = getattr(args, "run_help", False) or args.name in ("-h", "--help")
+    if not args.name or asked:
+        print(
+            f"usage: {PROG} {verb} NAME {usage}; NAME is one of: {', '.join(names)}. "
+            f"`{PROG} {verb} NAME --help` lists NAME's options.",
+            file=sys.stdout if asked else sys.stderr,
+        )
+        return 0 if asked else EXIT_USAGE
+    if args.name not in names:
+        print(
+            f"{PROG} {verb}: error: unknown scenario {args.name!r}; expected one of: "
+            f"{', '.join(names)}",
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    mod = sims.load_scenario(args.name)
+    parser = make_parser(args.name, mod)
+    try:
+        return mod, parser.parse_args(_join_negative_lists(parser, args.options))
+    except SystemExit as exc:
+        return 0 if exc.code in (0, None) else EXIT_USAGE
+
+
 def _join_negative_lists(parser: argparse.ArgumentParser, tokens: Sequence[str]) -> list[str]:
     """``--q0 -0.5,0.2`` -> ``--q0=-0.5,0.2`` for list-valued options (argparse would
     take the value for an option flag because it starts with a minus sign)."""
@@ -387,31 +421,13 @@ def run_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     sims = _sims()
-    names = sims.available_scenarios()
-    asked = getattr(args, "run_help", False) or args.name in ("-h", "--help")
-    if not args.name or asked:
-        print(
-            f"usage: {PROG} run NAME [options] [--out DIR] [--json]; NAME is one of: "
-            f"{', '.join(names)}. `{PROG} run NAME --help` lists NAME's options.",
-            file=sys.stdout if asked else sys.stderr,
-        )
-        return 0 if asked else EXIT_USAGE
-    if args.name not in names:
-        print(
-            f"{PROG} run: error: unknown scenario {args.name!r}; expected one of: "
-            f"{', '.join(names)}",
-            file=sys.stderr,
-        )
-        return EXIT_USAGE
-    mod = sims.load_scenario(args.name)
-    parser = _scenario_parser(args.name, mod)
-    try:
-        opts = parser.parse_args(_join_negative_lists(parser, args.options))
-    except SystemExit as exc:
-        return 0 if exc.code in (0, None) else EXIT_USAGE
+    parsed = _scenario_options(args, "run", "[options] [--out DIR] [--json]", _scenario_parser)
+    if isinstance(parsed, int):
+        return parsed
+    mod, opts = parsed
     params = {k: getattr(opts, k) for k in _run_parameters(mod)}
     progress = sys.stderr.isatty() if opts.progress is None else opts.progress
-    if "progress" in __import__("inspect").signature(mod.run).parameters:
+    if _takes_progress(mod):
         params["progress"] = progress
     out_dir = Path(opts.out) if opts.out else Path("fjr-out") / args.name
     t0 = time.perf_counter()
@@ -530,32 +546,14 @@ def run_sweep(args: argparse.Namespace) -> int:
     from .files import write_json, write_text
     from .sweep import PointError, grid, sweep
 
-    sims = _sims()
-    names = sims.available_scenarios()
-    if not args.name or args.run_help or args.name in ("-h", "--help"):
-        asked = bool(args.name) or args.run_help
-        print(
-            f"usage: {PROG} sweep NAME --vary OPTION=V1,V2,... [--vary ...] [--workers N] "
-            f"[scenario options]; NAME is one of: {', '.join(names)}",
-            file=sys.stdout if asked else sys.stderr,
-        )
-        return 0 if asked else EXIT_USAGE
-    if args.name not in names:
-        print(
-            f"{PROG} sweep: error: unknown scenario {args.name!r}; expected one of: "
-            f"{', '.join(names)}",
-            file=sys.stderr,
-        )
-        return EXIT_USAGE
-    mod = sims.load_scenario(args.name)
-    parser = _sweep_parser(args.name, mod)
-    try:
-        opts = parser.parse_args(_join_negative_lists(parser, args.options))
-    except SystemExit as exc:
-        return 0 if exc.code in (0, None) else EXIT_USAGE
+    usage = "--vary OPTION=V1,V2,... [--vary ...] [--workers N] [scenario options]"
+    parsed = _scenario_options(args, "sweep", usage, _sweep_parser)
+    if isinstance(parsed, int):
+        return parsed
+    mod, opts = parsed
     axes = _parse_vary(opts.vary, mod)
     fixed = {k: getattr(opts, k) for k in _run_parameters(mod) if k not in axes}
-    if "progress" in __import__("inspect").signature(mod.run).parameters:
+    if _takes_progress(mod):
         fixed["progress"] = False
     points = grid(**axes)
     out_dir = Path(opts.out) if opts.out else Path("fjr-out") / f"{args.name}-sweep"

@@ -51,6 +51,7 @@ from numba import carray, farray, njit, types
 from numba.core import config as numba_config
 from numba.extending import intrinsic
 
+from .friction import friction_is_set_valued
 from .plant import (
     drift_iteration_into,
     flexible_step_into,
@@ -290,9 +291,8 @@ def step_ref(k, F, I):
 @njit(cache=True)
 def step_tail(k, M, C, g, F, I, R):
     """τ_m, recording, the plant step and the divergence check (after the components)."""
-    n, nx, nz = I[I_N], I[I_NX], I[I_NZ]
-    x = F[I[I_X] : I[I_X] + nx]
-    x_new = F[I[I_XN] : I[I_XN] + nx]
+    n, x, x_new = state_views(F, I)
+    nx, nz = x.shape[0], I[I_NZ]
     tau_c, tau_m, comp = vec(F, I, V_TAU_C), vec(F, I, V_TAU_M), vec(F, I, V_COMP)
     tau_ext, tau_f, tau_j = vec(F, I, V_TAU_EXT), vec(F, I, V_TAU_F), vec(F, I, V_TAU_J)
     limit = vec(F, I, V_LIMIT)
@@ -320,8 +320,7 @@ def step_tail(k, M, C, g, F, I, R):
     if k == I[I_NSTEPS]:
         return STATUS_OK
     ft = F[I[I_FT] : I[I_FT] + 6 * n].reshape((6, n))
-    rows, cols = step_work_shape(n)
-    work = F[I[I_WORK] : I[I_WORK] + rows * cols].reshape((rows, cols))
+    work = work_view(F, I)
     h = F[0]
     symplectic = I[I_SYMP] != 0
     ext, Cs = tau_ext, C
@@ -349,11 +348,24 @@ def step_tail(k, M, C, g, F, I, R):
 
 
 @njit(cache=True)
+def state_views(F, I):
+    """(n, x, x_new): the joint count and the state before and after the step."""
+    nx = I[I_NX]
+    return I[I_N], F[I[I_X] : I[I_X] + nx], F[I[I_XN] : I[I_XN] + nx]
+
+
+@njit(cache=True)
+def work_view(F, I):
+    """The plant step's scratch array, shape ``step_work_shape(n)``."""
+    rows, cols = step_work_shape(I[I_N])
+    return F[I[I_WORK] : I[I_WORK] + rows * cols].reshape((rows, cols))
+
+
+@njit(cache=True)
 def step_commit(F, I):
     """Divergence check, then x <- x_new and τ_m,prev <- τ_m."""
-    n, nx = I[I_N], I[I_NX]
-    x = F[I[I_X] : I[I_X] + nx]
-    x_new = F[I[I_XN] : I[I_XN] + nx]
+    n, x, x_new = state_views(F, I)
+    nx = x.shape[0]
     if not state_is_valid(x_new, n, I[I_FLEX] != 0, F[1]):
         return STATUS_DIVERGED
     for i in range(nx):
@@ -368,11 +380,8 @@ def step_commit(F, I):
 def step_drift(p):
     """One drift iteration with data.M = M(q⁺) (the driver's crba); 1 when converged."""
     M, C, g, F, I, R = step_buffers(p)
-    n, nx = I[I_N], I[I_NX]
-    x = F[I[I_X] : I[I_X] + nx]
-    x_new = F[I[I_XN] : I[I_XN] + nx]
-    rows, cols = step_work_shape(n)
-    work = F[I[I_WORK] : I[I_WORK] + rows * cols].reshape((rows, cols))
+    n, x, x_new = state_views(F, I)
+    work = work_view(F, I)
     A = F[I[I_DRIFT_NN] : I[I_DRIFT_NN] + n * n].reshape((n, n))
     done = drift_iteration_into(
         M, vec(F, I, V_P), x[0:n], F[0], x_new[0:n], vec(F, I, V_V_NEW), vec(F, I, V_ZERO),
@@ -403,9 +412,7 @@ def step_hold(k, p):
 def step_finish(p):
     """After the drift: q̇⁺ = (q⁺ − q)/h, then :func:`step_commit`."""
     M, C, g, F, I, R = step_buffers(p)
-    n, nx = I[I_N], I[I_NX]
-    x = F[I[I_X] : I[I_X] + nx]
-    x_new = F[I[I_XN] : I[I_XN] + nx]
+    n, x, x_new = state_views(F, I)
     h = F[0]
     for i in range(n):
         x_new[n + i] = (x_new[i] - x[i]) / h
@@ -717,6 +724,9 @@ class CompiledRun:
         if self.symplectic:
             q_new = self.x_new[0:n]
             step_kernel = kernel
+            # only set-valued friction on a rigid arm can hold a joint through the drift
+            fkind, ftable = self.plant._compiled_friction()
+            may_hold = not self.flexible and friction_is_set_valued(fkind, ftable)
 
             def kernel(k, p):  # the kick, then the drift's fixed point on M(q⁺)
                 status = step_kernel(k, p)
@@ -727,7 +737,7 @@ class CompiledRun:
                         crba(model, data, q_new)
                         if step_drift(p):
                             break
-                    if not step_hold(k, p):
+                    if not may_hold or not step_hold(k, p):
                         break
                 return step_finish(p)
 

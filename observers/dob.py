@@ -72,7 +72,7 @@ from numba import njit
 
 from fjr_pin.arm import RobotArm
 from fjr_pin.errors import ParameterError
-from fjr_pin.fast import call_observer_kernel, observer_outputs
+from fjr_pin.fast import call_observer_kernel
 from fjr_pin.protocols import StepData
 from fjr_pin.validation import joint_vector, positive_scalar
 
@@ -432,9 +432,9 @@ class DisturbanceObserver:
         return dob_kernel, self._par, self._st.copy(), list(self._names)
 
     def compiled_sync(self, st, out, k) -> None:
-        """Take the state back from a compiled run that ended at step k."""
+        """Take the state back from a compiled run that ended at step k (the outputs
+        ``out`` are in the result; the DOB keeps none)."""
         self._st[:] = st
-        self._last = observer_outputs(self._names, out)
 
     def __repr__(self) -> str:
         return (
