@@ -329,17 +329,24 @@ def _scenario_parser(name: str, mod) -> argparse.ArgumentParser:
 
 def add_run_command(subparsers) -> None:
     """Register ``fjr-pin run NAME [scenario options] [--out DIR] [--json]``."""
-    p = subparsers.add_parser(
+    _add_scenario_command(
+        subparsers,
         "run",
+        run_run,
         help="run a scenario and write its folder (summary.json, result.npz, plots, playback.html)",
         description="Run a scenario. `fjr-pin list` shows the names and each one's options; "
         "`fjr-pin run NAME --help` explains them.",
-        add_help=False,
     )
+
+
+def _add_scenario_command(subparsers, verb: str, func, **texts) -> None:
+    """A subcommand ``VERB NAME [options...]`` whose options the scenario's run() defines
+    (parsed later by :func:`_scenario_options`, so its own -h/--help is only a flag)."""
+    p = subparsers.add_parser(verb, add_help=False, **texts)
     p.add_argument("-h", "--help", action="store_true", dest="run_help")
     p.add_argument("name", nargs="?", help="scenario name (see fjr-pin list)")
     p.add_argument("options", nargs=argparse.REMAINDER)
-    p.set_defaults(func=run_run)
+    p.set_defaults(func=func)
 
 
 def _takes_progress(mod) -> bool:
@@ -463,18 +470,15 @@ def run_run(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------- sweep
 def add_sweep_command(subparsers) -> None:
     """Register ``fjr-pin sweep NAME --vary OPT=V1,V2,... [--workers N] [options]``."""
-    p = subparsers.add_parser(
+    _add_scenario_command(
+        subparsers,
         "sweep",
+        run_sweep,
         help="run a scenario over a grid of option values in parallel; a metrics table",
         description="Run scenario NAME for every combination of the --vary values "
         "(in worker processes) and tabulate its metrics; writes sweep.json, sweep.csv "
         "and sweep.png. Other scenario options are fixed for every run.",
-        add_help=False,
     )
-    p.add_argument("-h", "--help", action="store_true", dest="run_help")
-    p.add_argument("name", nargs="?", help="scenario name (see fjr-pin list)")
-    p.add_argument("options", nargs=argparse.REMAINDER)
-    p.set_defaults(func=run_sweep)
 
 
 def _sweep_parser(name: str, mod) -> argparse.ArgumentParser:
