@@ -124,6 +124,13 @@ def stable_substeps(plant, x0, dt: float, limit: float = 1.5) -> int:
     return n
 
 
+def room_around_home(arm: RobotArm, margin: float = 0.05) -> np.ndarray:
+    """How far each joint may move either way from the home pose and stay ``margin``
+    inside its limits [rad] (>= 0; inf where the joint has no limits)."""
+    home, lo, hi = arm.home(), arm.lower_limits, arm.upper_limits
+    return np.maximum(0.0, np.minimum(hi - home, home - lo) - margin)
+
+
 def clipped_target(arm: RobotArm, offset, margin: float = 0.05) -> np.ndarray:
     """q_d = home + offset, clipped ``margin`` inside the joint limits [rad]."""
     lo, hi = arm.lower_limits, arm.upper_limits  # ±inf where none (or lower = upper)
@@ -142,6 +149,17 @@ def given(value) -> bool:
         return False
     arr = np.asarray(value, dtype=float)
     return not (arr.ndim == 0 and np.isnan(arr))
+
+
+def given_only(values: dict) -> dict:
+    """The entries of ``values`` that were passed (:func:`given`): the options not left AUTO."""
+    return {k: v for k, v in values.items() if given(v)}
+
+
+def chosen(value, default, shape) -> np.ndarray:
+    """``value`` if it was passed (:func:`given`), else ``default``, as a per-joint array of
+    ``shape`` (a scalar applies to every joint)."""
+    return np.broadcast_to(np.asarray(value if given(value) else default, float), shape)
 
 
 def link_inertias(arm: RobotArm, q) -> np.ndarray:
@@ -298,6 +316,16 @@ def spring_damping(link_inertia, motor_inertia, stiffness, zeta: float = SPRING_
     """D_i = 2 ζ √(K_i μ_i), μ_i = M_ii B_i/(M_ii + B_i) [N·m·s/rad]."""
     m, B, K = (np.asarray(x, dtype=float) for x in (link_inertia, motor_inertia, stiffness))
     return 2.0 * zeta * np.sqrt(K * m * B / (m + B))
+
+
+def error_timeline(variants: dict, q_des):
+    """A :class:`ScenarioOutput` ``timeline``: :func:`joint_error_timeline` of the runs
+    ``variants`` names (panel label -> variant; the first is the one played back)."""
+
+    def timeline(out) -> list[dict]:
+        return joint_error_timeline({k: out.results[v] for k, v in variants.items()}, q_des)
+
+    return timeline
 
 
 def joint_error_timeline(results: dict, q_des) -> list[dict]:

@@ -9,6 +9,8 @@ K_p(q_d − θ) + g(q_d) = K(θ − q)).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.optimize import fsolve
 
@@ -20,12 +22,13 @@ from ._common import (
     MOTOR_PD_ZETA,
     ScenarioOutput,
     as_param,
+    chosen,
     clipped_target,
     decay_time,
     elastic_joint_defaults,
+    error_timeline,
     final_error,
     given,
-    joint_error_timeline,
     kp_for_stability,
     link_inertias,
     motor_pd_gains,
@@ -51,8 +54,7 @@ def defaults(arm, q_des, stiffness=AUTO, motor_inertia=AUTO, damping=AUTO, kp=AU
     """
     m = link_inertias(arm, q_des)
     B0, K0 = elastic_joint_defaults(arm, q_des)
-    B = np.broadcast_to(np.asarray(motor_inertia if given(motor_inertia) else B0, float), m.shape)
-    K = np.broadcast_to(np.asarray(stiffness if given(stiffness) else K0, float), m.shape)
+    B, K = chosen(motor_inertia, B0, m.shape), chosen(stiffness, K0, m.shape)
     D = damping if given(damping) else spring_damping(m, B, K)
     kp0, kd0 = motor_pd_gains(arm, q_des, K, B, MOTOR_PD_BANDWIDTH, MOTOR_PD_ZETA)
     note = (
@@ -102,6 +104,44 @@ def run(
     progress : bool
         Progress bars.
     """
+    s = _build(robot, t_final, stiffness, motor_inertia, damping, kp, kd, offset, dt)
+    results = _measure(s, progress)
+    metrics = _metrics(s, results)
+    return ScenarioOutput(
+        NAME, results, metrics, _params(s), s.arm, "tomei", plot=s.plot, notes=_notes(s, metrics),
+        units=_units(metrics),
+        timeline=error_timeline({"Tomei (eq. 22)": "tomei", "plain motor PD": "plain"}, s.q_des),
+    )  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class _Setup:
+    """The options and what is chosen from the arm: target, gains, plant, duration."""
+
+    arm: fp.RobotArm
+    q0: np.ndarray
+    q_des: np.ndarray
+    K: np.ndarray
+    B: np.ndarray
+    D: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    how: str
+    poles: np.ndarray
+    t_settle: float
+    t_final: float
+    plant: fp.FlexibleJointPlant
+    substeps: int
+    offset: float
+    dt: float
+
+    def plot(self, out, folder) -> list:
+        """joint_errors.png (the ScenarioOutput ``plot``)."""
+        return _plot(out, folder, self.arm, self.q_des)
+
+
+def _build(robot, t_final, stiffness, motor_inertia, damping, kp, kd, offset, dt) -> _Setup:
+    """The arm, the target, the defaults chosen from the arm, the duration and the plant."""
     arm = fp.RobotArm.load(robot)
     q0 = arm.home()
     q_des = clipped_target(arm, offset)
@@ -113,60 +153,71 @@ def run(
     plant = fp.FlexibleJointPlant(arm, fp.FlexibleJoints(K, B, D))
     # light links on stiff springs (e.g. the double pendulum) need fast-integrator substeps
     substeps = stable_substeps(plant, plant.initial_state(q0=q0), dt)
+    # K as the plant holds it (one value per joint) from here on
+    return _Setup(arm, q0, q_des, plant.K, B, D, kp, kd, how, poles, t_settle, t_final, plant,
+                  substeps, offset, dt)  # fmt: skip
+
+
+def _measure(s: _Setup, progress: bool) -> dict:
+    """The run under Tomei's motor PD and the one under the plain motor PD."""
     results = {}
     for variant, ff in (("tomei", "tomei"), ("plain", "gravity")):
-        ctl = fp.MotorPD(kp=kp, kd=kd, q_des=q_des, feedforward=ff)
+        ctl = fp.MotorPD(kp=s.kp, kd=s.kd, q_des=s.q_des, feedforward=ff)
         results[variant] = fp.simulate(
-            plant, ctl, t_final, dt, q0=q0, substeps=substeps, progress=progress
+            s.plant, ctl, s.t_final, s.dt, q0=s.q0, substeps=s.substeps, progress=progress
         )
+    return results
 
-    K = plant.K
-    metrics = {
+
+def _metrics(s: _Setup, results: dict) -> dict:
+    """Final errors of both runs, the plain PD's predicted offset, the stability margin."""
+    arm, q_des, K, kp = s.arm, s.q_des, s.K, s.kp
+    return {
         "final_error_motor_pd": final_error(results["tomei"], q_des),
         "final_error_plain_pd": final_error(results["plain"], q_des),
         "predicted_plain_offset": plain_pd_offset(arm, q_des, K, kp),
         "first_order_offset": float(np.linalg.norm(arm.gravity_torque(q_des) / K)),
         "target_stability_margin": motor_pd_stability_margin(arm, q_des, K, kp),
     }
+
+
+def _units(metrics: dict) -> dict:
+    """Every metric is in rad but the stability margin [N·m/rad]."""
     units = {k: "rad" for k in metrics}
     units["target_stability_margin"] = "N*m/rad"
-    params = dict(
-        robot=arm.name,
-        t_final=t_final,
-        stiffness=as_param(K),
-        motor_inertia=as_param(B),
-        damping=as_param(D),
-        kp=as_param(kp),
-        kd=as_param(kd),
-        offset=offset,
-        dt=dt,
-        substeps=substeps,
-        q0=q0.tolist(),
-        q_des=q_des.tolist(),
-        slowest_decay_time=round_sig(t_settle, 4),
+    return units
+
+
+def _params(s: _Setup) -> dict:
+    """The values used (summary.json ``parameters``)."""
+    return dict(
+        robot=s.arm.name,
+        t_final=s.t_final,
+        stiffness=as_param(s.K),
+        motor_inertia=as_param(s.B),
+        damping=as_param(s.D),
+        kp=as_param(s.kp),
+        kd=as_param(s.kd),
+        offset=s.offset,
+        dt=s.dt,
+        substeps=s.substeps,
+        q0=s.q0.tolist(),
+        q_des=s.q_des.tolist(),
+        slowest_decay_time=round_sig(s.t_settle, 4),
     )
-    notes = [
-        how + f"; t_final {t_final:g} s: the slowest linearised mode (decay rate "
-        f"{-np.max(poles.real):.3g} 1/s) falls by {DECAY_RATIO:g} in {t_settle:.3g} s",
+
+
+def _notes(s: _Setup, metrics: dict) -> list[str]:
+    """How the values were chosen, the metrics' definitions, then what this run shows."""
+    return [
+        s.how + f"; t_final {s.t_final:g} s: the slowest linearised mode (decay rate "
+        f"{-np.max(s.poles.real):.3g} 1/s) falls by {DECAY_RATIO:g} in {s.t_settle:.3g} s",
         "final errors are ||q - q_d|| at t_final [rad]",
         "predicted_plain_offset solves the plain-PD equilibrium exactly; first_order_offset "
         "is ||K^-1 g(q_d)||; target_stability_margin = min eig(dg/dq + (K^-1 + K_p^-1)^-1) "
         "at q_d [N*m/rad] (> 0: q_d is a stable rest point of eq. 22)",
-        *_result_notes(metrics, arm, q_des, K, kp),
+        *_result_notes(metrics, s.arm, s.q_des, s.K, s.kp),
     ]
-
-    def plot(out, folder):
-        return _plot(out, folder, arm, q_des)
-
-    def timeline(out):
-        r = out.results
-        return joint_error_timeline({"Tomei (eq. 22)": r["tomei"], "plain motor PD": r["plain"]},
-                                    q_des)  # fmt: skip
-
-    return ScenarioOutput(
-        NAME, results, metrics, params, arm, "tomei", plot=plot, notes=notes, units=units,
-        timeline=timeline,
-    )  # fmt: skip
 
 
 def plain_pd_offset(arm, q_des, K, kp) -> float:
