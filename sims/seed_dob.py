@@ -43,11 +43,12 @@ from ._common import (
     AUTO,
     ScenarioOutput,
     as_param,
+    chosen,
     clipped_target,
     decay_time,
+    error_timeline,
     final_error,
-    given,
-    joint_error_timeline,
+    given_only,
     link_inertias,
     nice_duration,
     peak_to_peak,
@@ -86,14 +87,13 @@ def defaults(arm, q_des, given_values: dict) -> tuple[dict, str]:
     slowest PD mode needs to decay by 1e4. Returns (values, note).
     """
     report = arm.name == "planar_2r" and arm.nv == 2
-    v = {k: x for k, x in given_values.items() if given(x)}
+    v = given_only(given_values)
     if report:
         out = {**REPORT, **v}
         return out, "defaults: the report's numbers (its planar 2R arm)"
     m = link_inertias(arm, q_des)
     kp0, kd0 = rigid_pd_gains(m, BANDWIDTH, ZETA)
-    kp = np.broadcast_to(np.asarray(v.get("kp", kp0), float), m.shape)
-    kd = np.broadcast_to(np.asarray(v.get("kd", kd0), float), m.shape)
+    kp, kd = chosen(v.get("kp"), kp0, m.shape), chosen(v.get("kd"), kd0, m.shape)
     scale = kp / REPORT["kp"]
     out = {k: v.get(k, REPORT[k] * scale) for k in ("sigma0", "sigma1", "sigma2", "fc", "fs")}
     out.update(kp=kp, kd=kd)
@@ -184,49 +184,52 @@ def run(
     """
     arm = fp.RobotArm.load(robot)
     q0v, qd = _start_and_target(arm, q0, q_des)
-    chosen, how = defaults(
-        arm,
-        qd,
-        dict(
-            t_final=t_final, kp=kp, kd=kd, sigma0=sigma0, sigma1=sigma1, sigma2=sigma2, fc=fc, fs=fs
-        ),
-    )
-    chosen["kp"] = joint_vector(chosen["kp"], arm.nv, "kp", "N*m/rad", positive=True)  # F_s/K_p
-    chosen.update(vs=vs, dob_tau=dob_tau, mass_scale=mass_scale, dt=dt)
-    results = _simulate(arm, q0v, qd, chosen, progress)
-    metrics, zeta = _metrics(arm, qd, chosen, results)
-    params = dict(
-        robot=arm.name,
-        t_final=chosen["t_final"],
-        kp=as_param(chosen["kp"]),
-        kd=as_param(chosen["kd"]),
-        q0=q0v.tolist(),
-        q_des=qd.tolist(),
-        lugre={
-            **{k: as_param(chosen[k]) for k in ("sigma0", "sigma1", "sigma2", "fc", "fs")},
-            "vs": vs,
-        },
-        dob=dict(q_filter=f"LPF 1/({dob_tau:g} s + 1)", side="link", mass_scale=mass_scale),
-        dt=dt,
-        settle_tol=SETTLE_TOL,
-    )
+    options = dict(t_final=t_final, kp=kp, kd=kd, sigma0=sigma0, sigma1=sigma1, sigma2=sigma2,
+                   fc=fc, fs=fs)  # fmt: skip
+    c, how = _choose(arm, qd, options, dict(vs=vs, dob_tau=dob_tau, mass_scale=mass_scale, dt=dt))
+    results = _simulate(arm, q0v, qd, c, progress)
+    metrics, zeta = _metrics(arm, qd, c, results)
     bound = metrics["stiction_bound_fs_over_kp"]
-    notes = [how, *_notes(metrics, results["without_dob"], bound, zeta, chosen["kd"])]
+    notes = [how, *_notes(metrics, results["without_dob"], bound, zeta, c["kd"])]
 
     def plot(out, folder):
         return _plot(out, folder, arm, qd, bound)
 
-    def timeline(out):
-        r = out.results
-        return joint_error_timeline(
-            {"with DOB": r["with_dob"], "PD + g only": r["without_dob"]}, qd
-        )
-
-    units = {k: UNITS[k] for k in metrics}
     return ScenarioOutput(
-        NAME, results, metrics, params, arm, "with_dob", plot=plot, notes=notes, units=units,
-        timeline=timeline,
+        NAME, results, metrics, _params(arm, q0v, qd, c), arm, "with_dob", plot=plot, notes=notes,
+        units={k: UNITS[k] for k in metrics},
+        timeline=error_timeline({"with DOB": "with_dob", "PD + g only": "without_dob"}, qd),
     )  # fmt: skip
+
+
+def _choose(arm, qd, options: dict, fixed: dict) -> tuple[dict, str]:
+    """Every value the runs use: ``options`` (AUTO: chosen from the arm, :func:`defaults`)
+    with kp checked per joint, and the ``fixed`` ones; and the note on the choice."""
+    c, how = defaults(arm, qd, options)
+    c["kp"] = joint_vector(c["kp"], arm.nv, "kp", "N*m/rad", positive=True)  # F_s/K_p
+    c.update(fixed)
+    return c, how
+
+
+def _params(arm, q0, qd, c: dict) -> dict:
+    """The values used (summary.json ``parameters``)."""
+    return dict(
+        robot=arm.name,
+        t_final=c["t_final"],
+        kp=as_param(c["kp"]),
+        kd=as_param(c["kd"]),
+        q0=q0.tolist(),
+        q_des=qd.tolist(),
+        lugre={
+            **{k: as_param(c[k]) for k in ("sigma0", "sigma1", "sigma2", "fc", "fs")},
+            "vs": c["vs"],
+        },
+        dob=dict(
+            q_filter=f"LPF 1/({c['dob_tau']:g} s + 1)", side="link", mass_scale=c["mass_scale"]
+        ),
+        dt=c["dt"],
+        settle_tol=SETTLE_TOL,
+    )
 
 
 def _simulate(arm, q0, qd, c: dict, progress: bool) -> dict:
