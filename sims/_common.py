@@ -15,7 +15,7 @@ from fjr_pin.controllers import (  # noqa: F401 (eq. 22 theory, re-exported for 
 )
 from fjr_pin.scenarios import ScenarioOutput, json_safe, write_run  # noqa: F401 (re-exported)
 from fjr_pin.urdf_checks import MAX_SENSIBLE_SUBSTEPS
-from fjr_pin.validation import positive_scalar
+from fjr_pin.validation import joint_vector, positive_scalar
 
 
 def round_sig(x: float, digits: int = 12) -> float:
@@ -160,6 +160,19 @@ def chosen(value, default, shape) -> np.ndarray:
     """``value`` if it was passed (:func:`given`), else ``default``, as a per-joint array of
     ``shape`` (a scalar applies to every joint)."""
     return np.broadcast_to(np.asarray(value if given(value) else default, float), shape)
+
+
+def choose_values(defaults, arm: RobotArm, q_des, options: dict, fixed: dict) -> tuple[dict, str]:
+    """Every value a scenario's runs use, and the note on how they were chosen.
+
+    ``defaults(arm, q_des, options)`` picks what ``options`` leaves AUTO from the arm; kp
+    is then checked per joint (> 0: the stiction band F_s/K_p needs it) and the
+    ``fixed`` values (options never chosen from the arm) are added.
+    """
+    values, note = defaults(arm, q_des, options)
+    values["kp"] = joint_vector(values["kp"], arm.nv, "kp", "N*m/rad", positive=True)
+    values.update(fixed)
+    return values, note
 
 
 def link_inertias(arm: RobotArm, q) -> np.ndarray:

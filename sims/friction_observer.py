@@ -50,25 +50,25 @@ planar 2R at kp = 10, where gravity stiffness beats the PD: see
 
 from __future__ import annotations
 
-from functools import cache
+import functools
 
 import numpy as np
 
 import fjr_pin as fp
 from fjr_pin.friction import LuGre
-from fjr_pin.validation import joint_vector
 from observers import FirstOrderFrictionObserver, SecondOrderFrictionObserver
 
 from ._common import (
     AUTO,
     ScenarioOutput,
     as_param,
+    choose_values,
     clipped_target,
     decay_time,
+    error_timeline,
     figure_grid,
-    given,
+    given_only,
     gravity_allowance,
-    joint_error_timeline,
     kp_for_stability,
     link_inertias,
     motor_pd_gains,
@@ -137,7 +137,7 @@ REFERENCE = dict(
 REF_KP, REF_KD, REF_T_FINAL = 10.0, 1.0, 10.0
 
 
-@cache
+@functools.cache
 def _reference_loop() -> tuple[float, float]:
     """(bandwidth [rad/s], damping ratio) of the reference motor PD on the pendulum: the
     values that :func:`sims._common.motor_pd_gains` turns back into kp = 10, kd = 1."""
@@ -158,7 +158,7 @@ def defaults(arm, q_des, given_values: dict) -> tuple[dict, str]:
     more than 6 s to decay by 1e3. On the pendulum this gives back the reference.
     Returns (values, note).
     """
-    v = {k: x for k, x in given_values.items() if given(x)}
+    v = given_only(given_values)
     scale = link_inertias(arm, q_des) / REF_INERTIA
     out = {k: np.asarray(v.get(k, REFERENCE[k] * scale), float) for k in REFERENCE}
     w, zeta = _reference_loop()
@@ -248,29 +248,18 @@ def run(
     progress : bool
         Progress bars.
     """
-    given_values = {k: v for k, v in locals().items() if k in (*REFERENCE, "t_final", "kp", "kd")}
+    options = {k: v for k, v in locals().items() if k in (*REFERENCE, "t_final", "kp", "kd")}
     arm = fp.RobotArm.load(robot)
     qd = clipped_target(arm, offset)
-    c, how = defaults(arm, qd, given_values)
-    c["kp"] = joint_vector(c["kp"], arm.nv, "kp", "N*m/rad", positive=True)  # the band F_s/K_p
-    c.update(vs=vs, l_small=l_small, l_large=l_large, dt=dt)
+    fixed = dict(vs=vs, l_small=l_small, l_large=l_large, dt=dt)
+    c, how = choose_values(defaults, arm, qd, options, fixed)
     results, substeps = _simulate_variants(arm, qd, c, progress)
-    metrics = _metrics(arm, qd, c, results)
-    params = _params(arm, qd, c, substeps)
-    notes = [how, *_notes(metrics, params, arm, c["stiffness"], c)]
-
-    def plot(out, folder):
-        return _plot(out, folder, arm, qd, c)
-
-    def timeline(out):
-        r = out.results
-        return joint_error_timeline(
-            {LABELS["fo1_small_L"]: r["fo1_small_L"], LABELS["none"]: r["none"]}, qd
-        )
-
+    metrics, params = _metrics(arm, qd, c, results), _params(arm, qd, c, substeps)
     return ScenarioOutput(
-        NAME, results, metrics, params, arm, "fo1_small_L", plot=plot, notes=notes,
-        units=_units(metrics), timeline=timeline,
+        NAME, results, metrics, params, arm, "fo1_small_L",
+        plot=functools.partial(_plot, arm=arm, qd=qd, c=c),
+        notes=[how, *_notes(metrics, params, arm, c["stiffness"], c)], units=_units(metrics),
+        timeline=error_timeline({LABELS["fo1_small_L"]: "fo1_small_L", LABELS["none"]: "none"}, qd),
     )  # fmt: skip
 
 

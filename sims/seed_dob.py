@@ -43,6 +43,7 @@ from ._common import (
     AUTO,
     ScenarioOutput,
     as_param,
+    choose_values,
     chosen,
     clipped_target,
     decay_time,
@@ -186,7 +187,8 @@ def run(
     q0v, qd = _start_and_target(arm, q0, q_des)
     options = dict(t_final=t_final, kp=kp, kd=kd, sigma0=sigma0, sigma1=sigma1, sigma2=sigma2,
                    fc=fc, fs=fs)  # fmt: skip
-    c, how = _choose(arm, qd, options, dict(vs=vs, dob_tau=dob_tau, mass_scale=mass_scale, dt=dt))
+    fixed = dict(vs=vs, dob_tau=dob_tau, mass_scale=mass_scale, dt=dt)
+    c, how = choose_values(defaults, arm, qd, options, fixed)
     results = _simulate(arm, q0v, qd, c, progress)
     metrics, zeta = _metrics(arm, qd, c, results)
     bound = metrics["stiction_bound_fs_over_kp"]
@@ -200,15 +202,6 @@ def run(
         units={k: UNITS[k] for k in metrics},
         timeline=error_timeline({"with DOB": "with_dob", "PD + g only": "without_dob"}, qd),
     )  # fmt: skip
-
-
-def _choose(arm, qd, options: dict, fixed: dict) -> tuple[dict, str]:
-    """Every value the runs use: ``options`` (AUTO: chosen from the arm, :func:`defaults`)
-    with kp checked per joint, and the ``fixed`` ones; and the note on the choice."""
-    c, how = defaults(arm, qd, options)
-    c["kp"] = joint_vector(c["kp"], arm.nv, "kp", "N*m/rad", positive=True)  # F_s/K_p
-    c.update(fixed)
-    return c, how
 
 
 def _params(arm, q0, qd, c: dict) -> dict:
