@@ -55,7 +55,7 @@ import fjr_pin as fp
 from fjr_pin.errors import ParameterError
 from observers import DisturbanceObserver, LowPassFilter, binomial_31
 
-from ._common import AUTO, ScenarioOutput, as_param, given, link_inertias, rigid_pd_gains
+from ._common import AUTO, ScenarioOutput, as_param, chosen, link_inertias, rigid_pd_gains
 
 NAME = "dob-frequency"
 SUMMARY = "eq. (6) disturbance rejection of the DOB: analytic Bode magnitude vs simulation"
@@ -180,15 +180,7 @@ def run(
     progress : bool
         Progress bars.
     """
-    if not (np.isfinite(t_settle) and t_settle >= 0):
-        raise ParameterError(
-            f"t_settle [s]: expected a finite time >= 0 before the measured periods, got "
-            f"{t_settle!r}. Fix: e.g. --t-settle=0.5."
-        )
-    if method not in DOB_DELAY:
-        raise ParameterError(
-            f"method: expected one of {list(DOB_DELAY)}, got {method!r}. Fix: --method=tustin."
-        )
+    _check_options(t_settle, method)
     lp = _loop(robot, joint, kp, kd, nominal_scale, dt)
     omegas = BASE * np.array(HARMONICS, dtype=float)
     t_final = t_settle + periods * 2 * np.pi / BASE
@@ -200,24 +192,8 @@ def run(
                                                      t_settle, substeps, progress)  # fmt: skip
             metrics.update(_mismatch(lp, key, tau, method, omegas, measured[name], name))
     metrics = _summary_metrics(metrics, taus)
-    params = dict(
-        robot=lp["arm"].name,
-        joint=lp["joint_name"],
-        taus=list(taus),
-        kp=as_param(lp["kp"]),
-        kd=as_param(lp["kd"]),
-        J=lp["J"],
-        nominal_scale=nominal_scale,
-        t_settle=t_settle,
-        periods=periods,
-        method=method,
-        dob_delay=DOB_DELAY[method] * dt,
-        dt=dt,
-        substeps=substeps,
-        disturbance_amplitude=lp["amplitude"],
-        omegas=omegas.tolist(),
-        measured_gain={k: v.tolist() for k, v in measured.items()},
-    )
+    options = dict(taus=taus, t_settle=t_settle, periods=periods, method=method, substeps=substeps)
+    params = _params(lp, options, omegas, measured)
     notes = [lp["note"], *_notes(metrics)]
 
     def plot(out, folder):
@@ -227,6 +203,42 @@ def run(
         NAME, results, metrics, params, lp["arm"], next(iter(results)), plot=plot, notes=notes,
         units={k: "dB" for k in metrics}, playback=False,
     )  # fmt: skip
+
+
+def _check_options(t_settle: float, method: str) -> None:
+    """Refuse a settling time that is not a finite time >= 0 and an unknown ``method``."""
+    if not (np.isfinite(t_settle) and t_settle >= 0):
+        raise ParameterError(
+            f"t_settle [s]: expected a finite time >= 0 before the measured periods, got "
+            f"{t_settle!r}. Fix: e.g. --t-settle=0.5."
+        )
+    if method not in DOB_DELAY:
+        raise ParameterError(
+            f"method: expected one of {list(DOB_DELAY)}, got {method!r}. Fix: --method=tustin."
+        )
+
+
+def _params(lp: dict, o: dict, omegas, measured: dict) -> dict:
+    """The values used (summary.json ``parameters``); ``o``: the options of :func:`run`
+    that are not in the loop ``lp``."""
+    return dict(
+        robot=lp["arm"].name,
+        joint=lp["joint_name"],
+        taus=list(o["taus"]),
+        kp=as_param(lp["kp"]),
+        kd=as_param(lp["kd"]),
+        J=lp["J"],
+        nominal_scale=lp["scale"],
+        t_settle=o["t_settle"],
+        periods=o["periods"],
+        method=o["method"],
+        dob_delay=DOB_DELAY[o["method"]] * lp["dt"],
+        dt=lp["dt"],
+        substeps=o["substeps"],
+        disturbance_amplitude=lp["amplitude"],
+        omegas=omegas.tolist(),
+        measured_gain={k: v.tolist() for k, v in measured.items()},
+    )
 
 
 def _loop(robot, joint, kp, kd, nominal_scale, dt) -> dict:
@@ -247,8 +259,7 @@ def _loop(robot, joint, kp, kd, nominal_scale, dt) -> dict:
     else:
         j = int(np.argmax(m))
     kp0, kd0 = rigid_pd_gains(m, BANDWIDTH, ZETA)
-    kp = np.broadcast_to(np.asarray(kp if given(kp) else kp0, float), m.shape)
-    kd = np.broadcast_to(np.asarray(kd if given(kd) else kd0, float), m.shape)
+    kp, kd = chosen(kp, kp0, m.shape), chosen(kd, kd0, m.shape)
     M = arm.mass_matrix(q0)
     note = (
         f"{arm.name}, gravity off, disturbance on joint {arm.joint_names[j]} (M_jj = "
