@@ -296,6 +296,11 @@ def as_param(x):
     return [float(round_sig(v, 6)) for v in arr]
 
 
+#: Sensor noise standard deviations at ``noise=1`` of the collision scenario and the
+#: detection campaigns (rad, rad/s, N·m): a 19-bit-class encoder with velocity from
+#: filtered differences, and a joint torque sensor.
+SENSOR_NOISE = {"q": 1e-5, "dq": 1e-3, "theta": 1e-5, "dtheta": 1e-3, "tau_j": 0.01}
+
 #: Elastic-joint arm defaults (tomei-pd, collision): motor inertia B_i = ratio × M_ii.
 MOTOR_INERTIA_RATIO = 1.0
 #: Joint stiffness K_i = (M_ii + B_i) × ω_K² [rad/s].

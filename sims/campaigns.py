@@ -83,6 +83,8 @@ from observers import FirstOrderFrictionObserver, MomentumObserver, joint_links
 from observers.friction_observers import first_order_kernel
 from observers.momentum import momentum_kernel
 
+from ._common import SENSOR_NOISE, room_around_home
+
 __all__ = [
     "CAMPAIGNS",
     "CampaignConfig",
@@ -112,9 +114,7 @@ DEFAULT_SCALE = 1.0
 DETECTION_WINDOW_S = 0.05
 #: An alarm ends once every residual has stayed under its threshold this long [s].
 ALARM_HOLD_S = 0.05
-#: Sensor noise standard deviations at ``noise=1`` (rad, rad/s, N·m): a 19-bit-class
-#: encoder with velocity from filtered differences, and a joint torque sensor.
-SENSOR_NOISE = {"q": 1e-5, "dq": 1e-3, "theta": 1e-5, "dtheta": 1e-3, "tau_j": 0.01}
+# SENSOR_NOISE (the sensor noise at noise=1) is the collision scenario's, from _common.
 #: Lower bound of a base threshold [N·m] (a joint whose residual is at round-off level).
 THRESHOLD_FLOOR = 1e-3
 #: The plant's nominal motor friction (LuGre, per joint) [N·m, N·m/rad, N·m·s/rad, rad/s].
@@ -281,9 +281,7 @@ def draw_run(config: CampaignConfig, seed: int, run: int, *, contact: bool | Non
     else:
         duration = float(rng.uniform(0.2, 0.6) * (T - onset))
         rise = 0.0 if profile == "step" else float(min(rng.uniform(0.05, 0.2), duration / 2))
-    lo, hi = arm.lower_limits, arm.upper_limits
-    room = np.maximum(0.0, np.minimum(hi - home, home - lo) - 0.05)
-    amplitude = np.minimum(rng.uniform(0.05, 0.25, n), room)
+    amplitude = np.minimum(rng.uniform(0.05, 0.25, n), room_around_home(arm))
     frequency = float(rng.uniform(0.2, 0.8))
     phase = rng.uniform(0.0, 2 * np.pi, n)
     m = config.friction_mismatch
@@ -604,6 +602,21 @@ def campaign(
     **settings
         Fields of :class:`CampaignConfig` (robot, t_final, no_contact_share, noise, ...).
     """
+    config = _checked_config(name, runs, seed, settings)
+    out = campaign_folder(name, out)
+    _prepare_folder(out, resume)
+    t0 = time.perf_counter()
+    thresholds, table = _run_all(config, runs, seed, out, resume, workers, scheduler, progress)
+    return _write_results(config, seed, thresholds, table, out, plots, time.perf_counter() - t0)
+
+
+def campaign_folder(name: str, out=None) -> Path:
+    """The output folder of campaign ``name``: ``out``, else ``./fjr-out/campaign-<name>``."""
+    return Path(out) if out is not None else Path("fjr-out") / f"campaign-{name}"
+
+
+def _checked_config(name: str, runs, seed, settings: dict) -> CampaignConfig:
+    """The campaign's settings, checked (and its robot loaded) before any run or cluster."""
     if name not in CAMPAIGNS:
         raise ParameterError(
             f"campaign: unknown campaign {name!r}; expected one of {list(CAMPAIGNS)}."
@@ -620,19 +633,28 @@ def campaign(
         )
     config = CampaignConfig(**settings)
     _arm_setup(config.robot)  # a bad robot name fails here, before any cluster starts
+    return config
+
+
+def _prepare_folder(out: Path, resume: bool) -> None:
+    """Check that ``out`` can be written (now, not after the runs); a new campaign
+    (``resume=False``) starts with an empty store."""
     from fjr_pin.files import check_output_dir
 
-    out = Path(out) if out is not None else Path("fjr-out") / f"campaign-{name}"
-    check_output_dir(out)  # a bad --out fails now, not after the runs
+    check_output_dir(out)
     store = out / "store"
     if not resume and store.exists():
         import shutil
 
-        shutil.rmtree(store)  # a new campaign in this folder (resume=True continues it)
-    version = f"{VERSION}-{config.key()}"
-    cfg = asdict(config)
-    t0 = time.perf_counter()
+        shutil.rmtree(store)
+
+
+def _run_all(config: CampaignConfig, runs, seed, out: Path, resume, workers, scheduler, progress):
+    """Calibrate the thresholds, then sweep the runs (in this process, on a running Dask
+    client, or on a local cluster); returns (thresholds, the sweep's table)."""
     from fjr_pin.cluster import active_client, cluster
+
+    cfg = asdict(config)
 
     def work(client_given: bool):
         thresholds = _calibrate(config, cfg, seed, out, resume, workers, progress)
@@ -642,25 +664,27 @@ def campaign(
             [{"run": i, "seed": seed} for i in range(runs)],
             workers=workers,
             scheduler=None if client_given else scheduler,
-            store=store,
+            store=out / "store",
             resume=resume,
             progress=progress,
             errors="record",
-            version=version,
-            desc=f"campaign {name}",
+            version=f"{VERSION}-{config.key()}",
+            desc="campaign collision",
         )
         return thresholds, table
 
     serial = workers == 1 or (workers is None and runs == 1 and scheduler is None)
     if serial or active_client() is not None:
-        thresholds, table = work(active_client() is not None and not serial)
-    else:
-        with cluster(workers, scheduler=scheduler):
-            thresholds, table = work(True)
-    elapsed = time.perf_counter() - t0
-    long = long_table(table)
+        return work(active_client() is not None and not serial)
+    with cluster(workers, scheduler=scheduler):
+        return work(True)
+
+
+def _write_results(config, seed, thresholds, table, out: Path, plots: bool, elapsed: float):
+    """runs.parquet, the figures and summary.json in ``out``; returns the summary."""
     from fjr_pin.files import atomic_open, write_json
 
+    long = long_table(table)
     with atomic_open(out / "runs.parquet", "wb") as fh:
         long.to_parquet(fh, index=False)
     summary = summarize(long, config)
@@ -669,7 +693,7 @@ def campaign(
         reused_runs=int(table.attrs["reused"]),
         elapsed_s=round(elapsed, 3),
         seed=seed,
-        settings=cfg,
+        settings=asdict(config),
         thresholds={v: list(map(float, thresholds[v])) for v in VARIANTS},
         threshold_scales=list(THRESHOLD_SCALES),
         default_threshold_scale=DEFAULT_SCALE,
@@ -861,42 +885,45 @@ def _notes(s: dict) -> list[str]:
 
 
 # ---------------------------------------------------------------------- plots
+#: The colour of each residual variant in the figures.
+COLORS = {"link": "tab:blue", "motor": "tab:red", "motor_comp": "tab:orange"}
+
+
 def write_plots(long, summary: dict, out: Path) -> dict:
     """roc.png, delay_hist.png, isolation.png in ``out``; returns their names."""
-    from matplotlib.figure import Figure  # not pyplot: leaves a notebook's backend alone
+    from fjr_pin.plots import save_figure
 
-    from fjr_pin.files import atomic_open
-
-    files = {}
     ok = long[long["status"] == "ok"]
     k = THRESHOLD_SCALES.index(DEFAULT_SCALE)
-    colors = {"link": "tab:blue", "motor": "tab:red", "motor_comp": "tab:orange"}
+    files = {}
+    for name, draw in (("roc", _roc_figure), ("delay_hist", _delay_figure),
+                       ("isolation", _isolation_figure)):  # fmt: skip
+        save_figure(draw(ok, summary, k), out / f"{name}.png")
+        files[name] = f"{name}.png"
+    return files
 
-    def subplots(figsize):
-        fig = Figure(figsize=figsize)
-        return fig, fig.subplots()
 
-    def save(fig, name):
-        fig.tight_layout()
-        with atomic_open(out / name, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=110)
-        files[name.split(".")[0]] = name
+def _figure(figsize):
+    """A figure and its one axes, without pyplot (a notebook's backend is left alone)."""
+    from matplotlib.figure import Figure
 
-    # ROC
-    fig, ax = subplots((6.4, 4.6))
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots()
+
+
+def _roc_figure(ok, summary: dict, k: int):
+    """Detection rate against false alarms per hour, per variant, over the threshold scales."""
+    fig, ax = _figure((6.4, 4.6))
+    drawn = [v for v in VARIANTS if summary["roc"][v]["detection_rate"] is not None
+             and summary["roc"][v]["false_alarm_rate_per_hour"] is not None]  # fmt: skip
     floor = None
-    for v in VARIANTS:
-        roc = summary["roc"][v]
-        if roc["detection_rate"] is None or roc["false_alarm_rate_per_hour"] is None:
-            continue
-        far = np.asarray(roc["false_alarm_rate_per_hour"])
+    for v in drawn:
+        far = np.asarray(summary["roc"][v]["false_alarm_rate_per_hour"])
         positive = far[far > 0]
         floor = positive.min() / 3 if len(positive) and floor is None else floor
     floor = floor or 1.0
-    for v in VARIANTS:
+    for v in drawn:
         roc = summary["roc"][v]
-        if roc["detection_rate"] is None or roc["false_alarm_rate_per_hour"] is None:
-            continue
         far = np.maximum(np.asarray(roc["false_alarm_rate_per_hour"]), floor)
         det = np.asarray(roc["detection_rate"])
         auc_v = summary["variants"][v]["auc"]
@@ -904,9 +931,9 @@ def write_plots(long, summary: dict, out: Path) -> dict:
         # below the scale of most alarms the alarms merge into one per run (the
         # threshold is under the contact-free level): drawn dotted
         top = int(np.argmax(far))
-        ax.plot(far[top:], 100 * det[top:], "-", color=colors[v], lw=1.6, label=label)
-        ax.plot(far[: top + 1], 100 * det[: top + 1], ":", color=colors[v], lw=1.0)
-        ax.plot(far[k], 100 * det[k], "o", color=colors[v], ms=7, mec="k")
+        ax.plot(far[top:], 100 * det[top:], "-", color=COLORS[v], lw=1.6, label=label)
+        ax.plot(far[: top + 1], 100 * det[: top + 1], ":", color=COLORS[v], lw=1.0)
+        ax.plot(far[k], 100 * det[k], "o", color=COLORS[v], ms=7, mec="k")
     ax.plot([], [], "o", color="0.6", mec="k", label="default threshold (scale 1)")
     ax.plot([], [], ":", color="0.4", label="lower thresholds: alarms merge")
     ax.set_xscale("log")
@@ -921,10 +948,12 @@ def write_plots(long, summary: dict, out: Path) -> dict:
         fontsize=10,
     )
     ax.legend(fontsize=8, loc="lower right")
-    save(fig, "roc.png")
+    return fig
 
-    # delays at the default threshold
-    fig, ax = subplots((6.4, 4.0))
+
+def _delay_figure(ok, summary: dict, k: int):
+    """Histogram of the detection delays at the default threshold, per variant."""
+    fig, ax = _figure((6.4, 4.0))
     all_delays = []
     for v in VARIANTS:
         rows = ok[(ok["variant"] == v) & ok["contact"].astype(bool)]
@@ -935,7 +964,7 @@ def write_plots(long, summary: dict, out: Path) -> dict:
     bins = np.linspace(0, 1e3 * top, 40)
     for v, d in zip(VARIANTS, all_delays, strict=True):
         ax.hist(
-            1e3 * np.minimum(d, top), bins=bins, histtype="step", lw=1.6, color=colors[v],
+            1e3 * np.minimum(d, top), bins=bins, histtype="step", lw=1.6, color=COLORS[v],
             label=f"{VARIANT_LABELS[v]} ({len(d)} detected)",
         )  # fmt: skip
     ax.axvline(1e3 * DETECTION_WINDOW_S, color="k", ls="--", lw=1, label="detection window")
@@ -944,9 +973,11 @@ def write_plots(long, summary: dict, out: Path) -> dict:
     ax.set_title("Detection delay at the default threshold", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    save(fig, "delay_hist.png")
+    return fig
 
-    # isolation confusion matrix (link side)
+
+def _isolation_figure(ok, summary: dict, k: int):
+    """Confusion matrix of the isolated link (link-side residual, default threshold)."""
     arm, links, *_ = _arm_setup(summary["settings"]["robot"])
     rows = ok[(ok["variant"] == "link") & ok["contact"].astype(bool)]
     n = len(links)
@@ -957,7 +988,7 @@ def write_plots(long, summary: dict, out: Path) -> dict:
         for j, d, i in zip(rows["joint"].to_numpy(), delay, iso, strict=True):
             detected = np.isfinite(d) and d <= DETECTION_WINDOW_S + 1e-12
             cm[int(j), int(i) if detected and i >= 0 else n] += 1
-    fig, ax = subplots((1.0 * n + 2.6, 0.8 * n + 1.8))
+    fig, ax = _figure((1.0 * n + 2.6, 0.8 * n + 1.8))
     share = cm / np.maximum(cm.sum(axis=1, keepdims=True), 1)
     ax.imshow(share, cmap="Blues", vmin=0, vmax=1, aspect="auto")
     for a in range(n):
@@ -975,5 +1006,4 @@ def write_plots(long, summary: dict, out: Path) -> dict:
         + ("" if acc is None else f": {100 * acc:.1f} % right"),
         fontsize=10,
     )
-    save(fig, "isolation.png")
-    return files
+    return fig

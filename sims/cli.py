@@ -74,11 +74,11 @@ def add_campaign_command(subparsers) -> None:
 def run_campaign(args: argparse.Namespace) -> int:
     """Handler of ``fjr-pin campaign``."""
     import json
-    from pathlib import Path
 
     import sims
+    from sims.campaigns import campaign_folder
 
-    out = Path(args.out) if args.out else Path("fjr-out") / f"campaign-{args.name}"
+    out = campaign_folder(args.name, args.out or None)
     try:
         summary = sims.campaign(
             args.name,

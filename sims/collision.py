@@ -49,12 +49,14 @@ from observers import (
 
 from ._common import (
     AUTO,
+    SENSOR_NOISE,
     TORQUE_SCALE_ACCEL,
     ScenarioOutput,
     as_param,
     figure_grid,
     link_inertias,
     plural,
+    room_around_home,
     round_sig,
     save_with_legend_below,
     stable_substeps,
@@ -65,9 +67,9 @@ from .tomei_pd import defaults as tomei_defaults
 NAME = "collision"
 SUMMARY = "momentum residual (eqs. 34-40): detect, isolate and identify a force on a moving FJR"
 
-#: Sensor noise standard deviations at ``noise=1`` (rad, rad/s, N·m): a 19-bit-class
-#: encoder with velocity from filtered differences, and a joint torque sensor.
-NOISE = {"q": 1e-5, "dq": 1e-3, "theta": 1e-5, "dtheta": 1e-3, "tau_j": 0.01}
+#: Sensor noise standard deviations at ``noise=1`` (rad, rad/s, N·m), on the panda
+#: (:data:`sims._common.SENSOR_NOISE`, the campaigns' too).
+NOISE = SENSOR_NOISE
 #: Lower bound of a threshold [N·m] (a joint with a round-off residual still needs one),
 #: on the panda; × torque scale / REF_TORQUE_SCALE on another arm.
 THRESHOLD_FLOOR = 1e-3
@@ -179,7 +181,7 @@ def run(
     return _output(setup, res, calib, metrics, derived)
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
 class _Setup:
     """Everything the runs share: the options, the arm, the plant, the task and the load."""
 
@@ -209,8 +211,7 @@ def _build(o: dict) -> _Setup:
     link = _check_link(arm, o["link"] or default_link(arm))
     _check_window(o)
     home = arm.home()
-    lo, hi = arm.lower_limits, arm.upper_limits  # ±inf where none (or lower = upper)
-    amp = np.minimum(o["amplitude"], np.maximum(0.0, np.minimum(hi - home, home - lo) - 0.05))
+    amp = np.minimum(o["amplitude"], room_around_home(arm))
     traj = fp.Sine(home, amp, o["frequency"], np.arange(arm.nv) * np.pi / 4)
     q0 = traj(0.0)[0]
     K, B, D, kp, kd, how = tomei_defaults(
