@@ -94,14 +94,26 @@ def replay(
     progress : bool
         Show a tqdm progress bar.
     """
+    observers, names, lo, up = _checked_inputs(log, arm, observers, lower, upper)
+    shim = _LogPlant(arm, log.flexible)
+    for o in observers:
+        bind = getattr(o, "bind", None)
+        if callable(bind):
+            bind(shim)
+    rec = _run_log(log, arm, observers, names, progress)
+    events = _detector_outputs(rec, observers, names, lo, up)
+    return _replay_result(log, arm, names, rec, events)
 
+
+def _checked_inputs(log, arm, observers, lower, upper):
+    """(observers, their names, lower, upper [N·m] per joint or None), checked."""
     if not isinstance(log, RobotLog):
         raise ParameterError(
             f"replay: expected a fjr_pin.RobotLog, got {type(log).__name__}. Fix: "
             "RobotLog.load(path) or RobotLog.from_result(result)."
         )
     log.check(arm)
-    n, N, dt = log.n, log.N, log.dt
+    n, dt = log.n, log.dt
     observers = list(observers)
     names = list(check_observers(observers, dt, rel_tol=1e-6, source="the log is sampled at"))
     lo = None if lower is None else joint_vector(lower, n, "lower", "N*m", positive=True)
@@ -111,14 +123,13 @@ def replay(
             f"lower [N*m] must not exceed upper joint by joint (contact below collision), got "
             f"lower={lo.tolist()}, upper={up.tolist()}."
         )
+    return observers, names, lo, up
 
-    flexible = log.flexible
-    shim = _LogPlant(arm, flexible)
-    for o in observers:
-        bind = getattr(o, "bind", None)
-        if callable(bind):
-            bind(shim)
 
+def _run_log(log: RobotLog, arm, observers: list, names: list, progress: bool) -> dict:
+    """Every observer output over the log, ``"<name>.<key>"`` -> (N, ...) array: the loop's
+    steps 1-3 at each sample (``reset`` at k = 0, then ``update``)."""
+    n, N, dt, flexible = log.n, log.N, log.dt, log.flexible
     rec: dict[str, np.ndarray] = {}
     tau_prev = np.zeros(n)
     empty = (None, None, None)
@@ -155,7 +166,12 @@ def replay(
     finally:
         if bar is not None:
             bar.close()
+    return rec
 
+
+def _detector_outputs(rec: dict, observers: list, names: list, lo, up) -> dict:
+    """The libfranka-style outputs of every residual (added to ``rec``) and the events
+    of every CollisionDetector (name -> list)."""
     events: dict[str, list[CollisionEvent]] = {}
     for o, name in zip(observers, names, strict=True):
         if isinstance(o, CollisionDetector):
@@ -165,9 +181,13 @@ def replay(
             _franka_outputs(rec, name, rec[f"{name}.r"], lo_o, up_o)
         elif isinstance(o, MomentumObserver):
             _franka_outputs(rec, name, rec[f"{name}.r"], lo, up)
+    return events
 
+
+def _replay_result(log: RobotLog, arm, names: list, rec: dict, events: dict) -> ReplayResult:
+    """The log's signals and the observer outputs on the log's time axis."""
     signals = {"q": np.array(log.q), "dq": np.array(log.dq), "tau_m": np.array(log.tau_m)}
-    if flexible:
+    if log.flexible:
         signals.update(theta=np.array(log.theta), dtheta=np.array(log.dtheta))
         signals["tau_j"] = np.array(log.tau_J)
     if log.tau_ext is not None:
@@ -176,7 +196,7 @@ def replay(
     meta = {
         "robot": log.robot or arm.name,
         "joint_names": list(log.joint_names) or arm.joint_names,
-        "dt": dt,
+        "dt": log.dt,
         "observers": names,
         "source": "replay of a RobotLog",
         "notes": list(log.notes),
