@@ -14,12 +14,18 @@ no observer (the layering of DESIGN.md).
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fjr_pin.cli_logs import _floats, _load, _print_summary, _robot_arg, _vector
 from fjr_pin.errors import ParameterError
+
+if TYPE_CHECKING:
+    from fjr_pin.arm import RobotArm
+    from fjr_pin.log import RobotLog
 
 __all__ = ["add_observe_command", "run_observe"]
 
@@ -70,11 +76,44 @@ def add_observe_command(subparsers) -> None:
 
 def run_observe(args: argparse.Namespace) -> int:
     """Handler of ``fjr-pin observe``."""
-    import observers as ob
-    from fjr_pin import plots
     from fjr_pin.files import write_json
 
-    from . import offline as replay_mod
+    spec = _observe_spec(args)
+    res, events, ev_rows, arrows = _replay_log(spec)
+    metrics = _metrics(spec, res, events)
+    spec.out_dir.mkdir(parents=True, exist_ok=True)
+    files = _write_figures(spec, res, events, arrows, playback=not args.no_playback)
+    summary = _summary(args, spec, res, ev_rows, metrics, files)
+    write_json(spec.out_dir / "summary.json", summary)
+    lines = [f"observe {args.log} on {spec.arm.name}: {len(events)} event(s)"]
+    for e in ev_rows:
+        f = "" if e["F_hat_norm"] is None else f", |F_hat| = {e['F_hat_norm']:.3g} N"
+        lines.append(f"  t = {e['t_detect']:.4f} s: link {e['link']}{f}")
+    lines.append(
+        "  peak |r| per joint [N*m]: " + ", ".join(f"{x:.3g}" for x in summary["peak_residuals"])
+    )
+    _print_summary(summary, spec.out_dir, args.json, lines)
+    return 0
+
+
+@dataclass(frozen=True, eq=False)
+class _ObserveSpec:
+    """What ``fjr-pin observe`` runs: the log and arm, the residual's torque and gain
+    [1/s], the contact/collision thresholds [N·m] per joint, the folder and the notes."""
+
+    log: RobotLog
+    arm: RobotArm
+    torque: str
+    gain: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    out_dir: Path
+    notes: list
+
+
+def _observe_spec(args: argparse.Namespace) -> _ObserveSpec:
+    """The command's options checked, with the default thresholds chosen from the log."""
+    import observers as ob
 
     log, arm = _load(args)
     n = arm.nv
@@ -99,58 +138,85 @@ def run_observe(args: argparse.Namespace) -> int:
             f"--lower must not exceed --upper joint by joint, got lower={lower.tolist()}, "
             f"upper={upper.tolist()}."
         )
-    mo = ob.MomentumObserver(arm, log.dt, gain, torque=torque)
-    cd = ob.CollisionDetector(mo, thresholds=upper, release=lower)
-    res = ob.replay(log, arm, [mo, cd], lower=lower, upper=upper)
+    return _ObserveSpec(log, arm, torque, gain, lower, upper, out_dir, notes)
+
+
+def _replay_log(spec: _ObserveSpec):
+    """Replay the residual and the detector on the log: (result, events, one summary row
+    per event, the force arrows link -> (F̂ per sample (N, 3) [N], point [m]))."""
+    import observers as ob
+
+    from . import offline
+
+    arm = spec.arm
+    mo = ob.MomentumObserver(arm, spec.log.dt, spec.gain, torque=spec.torque)
+    cd = ob.CollisionDetector(mo, thresholds=spec.upper, release=spec.lower)
+    res = ob.replay(spec.log, arm, [mo, cd], lower=spec.lower, upper=spec.upper)
     events = res.events["cd"]
-    ef = replay_mod.event_forces(res, arm, events, "cd.r")
     ev_rows = []
-    N = res.t.size
     arrows: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    for ev, (k, link, point, F, cond) in zip(events, ef, strict=True):
-        ev_rows.append(
-            {
-                "t_detect": ev.t_detect,
-                "t_release": ev.t_release,
-                "isolated_joint": ev.isolated_joint,
-                "link": ev.link,
-                "joints": list(ev.joints),
-                "peak_residual": ev.peak_residual.tolist(),
-                "point": None if point is None else np.asarray(point).tolist(),
-                "F_hat": None if F is None else np.asarray(F).tolist(),
-                "F_hat_norm": None if F is None else float(np.linalg.norm(F)),
-                "t_F_hat": None if k is None else float(res.t[k]),
-                "cond": cond,
-            }
-        )
+    for ev, (k, link, point, F, cond) in zip(
+        events, offline.event_forces(res, arm, events, "cd.r"), strict=True
+    ):
+        ev_rows.append(_event_row(ev, res, k, point, F, cond))
         if F is None or not link:
             continue
         t1 = ev.t_release if ev.t_release is not None else np.inf
         sel = np.flatnonzero((res.t >= ev.t_detect) & (res.t < t1))
         p = np.zeros(3) if point is None else point
-        arr, _ = arrows.setdefault(link, (np.zeros((N, 3)), p))
+        arr, _ = arrows.setdefault(link, (np.zeros((res.t.size, 3)), p))
         for kk in sel:
             arr[kk], _ = ob.identify_force(arm, res.q[kk], link, p, res["cd.r"][kk])
+    return res, events, ev_rows, arrows
+
+
+def _event_row(ev, res, k, point, F, cond) -> dict:
+    """One event of summary.json: times, isolation, peak residual and the force estimate."""
+    return {
+        "t_detect": ev.t_detect,
+        "t_release": ev.t_release,
+        "isolated_joint": ev.isolated_joint,
+        "link": ev.link,
+        "joints": list(ev.joints),
+        "peak_residual": ev.peak_residual.tolist(),
+        "point": None if point is None else np.asarray(point).tolist(),
+        "F_hat": None if F is None else np.asarray(F).tolist(),
+        "F_hat_norm": None if F is None else float(np.linalg.norm(F)),
+        "t_F_hat": None if k is None else float(res.t[k]),
+        "cond": cond,
+    }
+
+
+def _metrics(spec: _ObserveSpec, res, events) -> dict:
+    """Counts, peak residual, contact share and, when the log has τ_ext, the residual's
+    RMS error against it [N·m]."""
     r = res["mo.r"]
     metrics = {
         "events": len(events),
-        "samples": int(N),
+        "samples": int(res.t.size),
         "duration": float(res.t[-1] - res.t[0]),
-        "dt": float(log.dt),
+        "dt": float(spec.log.dt),
         "peak_residual_max": float(np.max(np.abs(r))),
         "contact_fraction": float(np.mean(res["cd.joint_contact"].any(axis=1))),
         "collision_latched": bool(res["cd.joint_collision"][-1].any()),
     }
-    if log.tau_ext is not None:
-        err = r - np.asarray(log.tau_ext)
+    if spec.log.tau_ext is not None:
+        err = r - np.asarray(spec.log.tau_ext)
         metrics["residual_rms_error_vs_tau_ext"] = float(np.sqrt(np.mean(err**2)))
-    out_dir.mkdir(parents=True, exist_ok=True)
+    return metrics
+
+
+def _write_figures(spec: _ObserveSpec, res, events, arrows: dict, playback: bool) -> dict:
+    """residuals.png, forces.png and (``playback``) playback.html; returns their names."""
+    from fjr_pin import plots
+
+    out_dir, N = spec.out_dir, res.t.size
     files = {}
     plots.residuals(
         res,
         "mo.r",
         out_dir / "residuals.png",
-        thresholds=upper,
+        thresholds=spec.upper,
         detections=[e.t_detect for e in events],
         title="Momentum residual (replayed on the log)",
     )
@@ -162,7 +228,7 @@ def run_observe(args: argparse.Namespace) -> int:
         items = [("no event", [(res.t, np.zeros(N), "_none")])]
     plots.panels(items, out_dir / "forces.png", title="Estimated contact force", ylabel="[N]")
     files["forces"] = "forces.png"
-    if not args.no_playback:
+    if playback:
         from fjr_pin.playback import ForceArrow, export_html
 
         arrow_objs = [
@@ -170,24 +236,29 @@ def run_observe(args: argparse.Namespace) -> int:
             for link, (arr, p) in arrows.items()
         ]
         export_html(
-            arm,
+            spec.arm,
             res.t,
             res.q,
             out_dir / "playback.html",
             forces=arrow_objs,
-            title=f"{arm.name}: log replay, {len(events)} event(s)",
+            title=f"{spec.arm.name}: log replay, {len(events)} event(s)",
         )
         files["playback"] = "playback.html"
-    summary = {
+    return files
+
+
+def _summary(args, spec: _ObserveSpec, res, ev_rows: list, metrics: dict, files: dict) -> dict:
+    """summary.json of ``fjr-pin observe``."""
+    return {
         "command": "observe",
         "log": str(args.log),
-        "robot": arm.name,
-        "torque": torque,
-        "gain": gain.tolist(),
-        "lower": lower.tolist(),
-        "upper": upper.tolist(),
+        "robot": spec.arm.name,
+        "torque": spec.torque,
+        "gain": spec.gain.tolist(),
+        "lower": spec.lower.tolist(),
+        "upper": spec.upper.tolist(),
         "events": ev_rows,
-        "peak_residuals": np.max(np.abs(r), axis=0).tolist(),
+        "peak_residuals": np.max(np.abs(res["mo.r"]), axis=0).tolist(),
         "metrics": metrics,
         "units": {
             "gain": "1/s",
@@ -197,16 +268,6 @@ def run_observe(args: argparse.Namespace) -> int:
             "F_hat": "N",
             "duration": "s",
         },
-        "notes": notes,
+        "notes": spec.notes,
         "files": files,
     }
-    write_json(out_dir / "summary.json", summary)
-    lines = [f"observe {args.log} on {arm.name}: {len(events)} event(s)"]
-    for e in ev_rows:
-        f = "" if e["F_hat_norm"] is None else f", |F_hat| = {e['F_hat_norm']:.3g} N"
-        lines.append(f"  t = {e['t_detect']:.4f} s: link {e['link']}{f}")
-    lines.append(
-        "  peak |r| per joint [N*m]: " + ", ".join(f"{x:.3g}" for x in summary["peak_residuals"])
-    )
-    _print_summary(summary, out_dir, args.json, lines)
-    return 0
