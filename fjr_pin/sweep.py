@@ -303,8 +303,25 @@ def sweep(
         ``attrs["computed"]`` / ``attrs["reused"]``: how many points ran now / came
         from the store.
     """
-    import pandas as pd
+    points, keys = _checked_points(fn, points, workers, resume, store, errors, version)
+    st, done_keys = _open_store(store, keys, resume)
+    todo = [(k, p) for k, p in zip(keys, points, strict=True) if k not in done_keys]
+    bar = None
+    if progress and points:
+        from tqdm.auto import tqdm
 
+        bar = tqdm(total=len(points), initial=len(done_keys), unit="run", desc=desc)
+    sink = _Rows(st, errors, bar)
+    try:
+        _run_todo(fn, todo, workers, scheduler, sink)
+    finally:
+        if bar is not None:
+            bar.close()
+    return _table(st, sink.rows, points, keys, computed=len(todo), reused=len(done_keys))
+
+
+def _checked_points(fn, points, workers, resume, store, errors, version):
+    """The points as dicts and their keys, after checking the arguments of :func:`sweep`."""
     if not callable(fn):
         raise ParameterError(f"sweep: fn must be callable, got {fn!r}.")
     if errors not in ("raise", "record"):
@@ -329,86 +346,104 @@ def sweep(
     keys = [point_key(p, version) for p in points]
     if len(set(keys)) != len(keys):
         raise ParameterError("sweep: some points are identical; give each point once.")
+    return points, keys
 
-    st = None
-    done_keys: set[str] = set()
-    if store is not None:
-        st = _Store(store)
-        existing = read_store(st.path)
-        if len(existing) and not resume:
-            raise ParameterError(
-                f"sweep: the store {st.path} already holds {len(existing)} rows. Fix: "
-                "resume=True to continue it (only missing points run), or a new folder."
-            )
-        done_keys = set(existing["key"]) & set(keys) if len(existing) else set()
-    todo = [(k, p) for k, p in zip(keys, points, strict=True) if k not in done_keys]
 
-    rows: dict[str, dict] = {}
-    pending: list[dict] = []
-    last_flush = [time.monotonic()]
-    bar = None
-    if progress and points:
-        from tqdm.auto import tqdm
+def _open_store(store, keys, resume) -> tuple[_Store | None, set[str]]:
+    """The store (None without one) and the keys of ``keys`` it already holds."""
+    if store is None:
+        return None, set()
+    st = _Store(store)
+    existing = read_store(st.path)
+    if len(existing) and not resume:
+        raise ParameterError(
+            f"sweep: the store {st.path} already holds {len(existing)} rows. Fix: "
+            "resume=True to continue it (only missing points run), or a new folder."
+        )
+    return st, set(existing["key"]) & set(keys) if len(existing) else set()
 
-        bar = tqdm(total=len(points), initial=len(done_keys), unit="run", desc=desc)
 
-    def flush(force: bool = False) -> None:
-        if st is None or not pending:
+class _Rows:
+    """The finished rows of a sweep: kept by key, written to the store in batches."""
+
+    def __init__(self, store: _Store | None, errors: str, bar):
+        self.store = store
+        self.errors = errors
+        self.bar = bar
+        self.rows: dict[str, dict] = {}
+        self.pending: list[dict] = []
+        self.last_flush = time.monotonic()
+
+    def flush(self, force: bool = False) -> None:
+        """Write the pending rows when forced or when a batch is due."""
+        if self.store is None or not self.pending:
             return
-        if force or time.monotonic() - last_flush[0] >= FLUSH_INTERVAL_S or len(pending) >= 500:
-            st.write(pending)
-            pending.clear()
-            last_flush[0] = time.monotonic()
+        due = time.monotonic() - self.last_flush >= FLUSH_INTERVAL_S or len(self.pending) >= 500
+        if force or due:
+            self.store.write(self.pending)
+            self.pending.clear()
+            self.last_flush = time.monotonic()
 
-    def take(key: str, point: dict, status: str, value, exc) -> None:
+    def take(self, key: str, point: dict, status: str, value, exc) -> None:
+        """Keep the row of a finished point (or raise its SweepError with errors="raise")."""
         row = {**{k: _plain(v) for k, v in point.items()}, "key": key, "status": status}
         if status == "ok":
             row.update(error_type=None, error_message=None)
             row.update(_result_columns(value, point))
         else:
-            if errors == "raise":
-                flush(force=True)
+            if self.errors == "raise":
+                self.flush(force=True)
                 raise SweepError(
                     f"sweep: the run at {point} failed: {value[0]}: {value[1]}. Fix the "
                     "setting, or sweep(..., errors='record') to keep going.",
                     point=point,
                 ) from exc
             row.update(error_type=value[0], error_message=value[1])
-        rows[key] = row
-        pending.append(row)
-        flush()
-        if bar is not None:
-            bar.update(1)
+        self.rows[key] = row
+        self.pending.append(row)
+        self.flush()
+        if self.bar is not None:
+            self.bar.update(1)
 
-    from .cluster import active_client, close, connect
 
+def _client_for(todo, workers, scheduler):
+    """The Dask client to run ``todo`` on (None: in this process) and whether it is ours."""
+    from .cluster import active_client, connect
+
+    if not todo or workers == 1:
+        return None, False
+    client = active_client() if scheduler is None else None
+    if client is None and (scheduler is not None or len(todo) > 1):
+        n = workers if workers is not None else min(os.cpu_count() or 1, len(todo))
+        if scheduler is not None or n > 1:
+            return connect(n, scheduler), True
+    return client, False
+
+
+def _run_todo(fn, todo, workers, scheduler, sink: _Rows) -> None:
+    """Run the points still to do, here or on Dask, and store every finished row."""
+    from .cluster import close
+
+    client, own = _client_for(todo, workers, scheduler)
     try:
-        client = None
-        own = False
-        if todo and workers != 1:
-            client = active_client() if scheduler is None else None
-            if client is None and (scheduler is not None or len(todo) > 1):
-                n = workers if workers is not None else min(os.cpu_count() or 1, len(todo))
-                if scheduler is not None or n > 1:
-                    client = connect(n, scheduler)
-                    own = True
-        try:
-            if client is None:
-                for key, p in todo:
-                    take(key, p, *_run_point(fn, p))
-            else:
-                _run_on(client, fn, todo, take)
-        except BaseException:
-            flush(force=True)
-            if own:
-                close(client, now=True)
-            raise
-        flush(force=True)
+        if client is None:
+            for key, p in todo:
+                sink.take(key, p, *_run_point(fn, p))
+        else:
+            _run_on(client, fn, todo, sink.take)
+    except BaseException:
+        sink.flush(force=True)
         if own:
-            close(client)
-    finally:
-        if bar is not None:
-            bar.close()
+            close(client, now=True)
+        raise
+    sink.flush(force=True)
+    if own:
+        close(client)
+
+
+def _table(st, rows, points, keys, *, computed: int, reused: int) -> pd.DataFrame:
+    """The sweep's DataFrame in the order of ``keys`` (from the store when there is one)."""
+    import pandas as pd
 
     if st is not None:
         table = read_store(st.path)
@@ -420,8 +455,8 @@ def sweep(
         for p, r in zip(points, table.itertuples(), strict=True)
         if r.status == "error"
     ]
-    table.attrs["computed"] = len(todo)
-    table.attrs["reused"] = len(done_keys)
+    table.attrs["computed"] = computed
+    table.attrs["reused"] = reused
     return table
 
 
