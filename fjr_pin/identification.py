@@ -52,7 +52,9 @@ the slow segments).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -236,52 +238,13 @@ def identify(
     window : float
         Length of the steady-velocity windows [s].
     """
-    from .excitation import _joint_indices
-
-    if model not in MODELS:
-        raise ParameterError(f"identify: model must be one of {MODELS}, got {model!r}.")
-    if side not in SIDES:
-        raise ParameterError(f"identify: side must be one of {SIDES}, got {side!r}.")
-    if not isinstance(log, RobotLog):
-        raise ParameterError(
-            f"identify: expected a fjr_pin.RobotLog, got {type(log).__name__}. Fix: "
-            "RobotLog.load(path)."
-        )
-    log.check(arm)
-    if side == "motor":
-        log.require_flexible("identify(side='motor')")
-    idx = _joint_indices(arm, joints)
+    idx = _checked_joints(log, arm, model, side, joints, window)
     dt = log.dt
-    if log.t[-1] - log.t[0] < 20 * window:
-        raise ParameterError(
-            f"identify: the log lasts {log.t[-1] - log.t[0]:.3g} s; need at least {20 * window:g} s "
-            "of excitation (fjr-pin excite writes one)."
-        )
-    notes = []
-    if side == "motor":
-        pos = np.asarray(log.theta)
-        y_all = np.asarray(log.tau_m) - np.asarray(log.tau_J)
-    else:
-        pos = np.asarray(log.q)
-        y_all = _link_balance(log, arm)
-        notes.append(
-            "link side: F = u - RNEA(q, dq, ddq) with u = "
-            + ("tau_J" if log.tau_J is not None else "tau_m")
-        )
+    pos, y_all, notes = _balance(log, arm, side)
     vel = differentiate(pos, dt, window=0.021)
     fric, Bs, Ks, errs, nrm, data, asym = [], [], [], [], [], [], []
     for j in idx:
-        res = _identify_joint(
-            model,
-            side,
-            dt,
-            pos[:, j],
-            vel[:, j],
-            y_all[:, j],
-            window,
-            log,
-            j,
-        )
+        res = _identify_joint(model, side, dt, pos[:, j], vel[:, j], y_all[:, j], window, log, j)
         fric.append(res["friction"])
         Bs.append(res.get("B"))
         Ks.append(res.get("K"))
@@ -306,11 +269,52 @@ def identify(
     )
 
 
-#: Cut-off frequencies [Hz] of the zero-phase low-pass of the K, B/static and LuGre stages.
+def _checked_joints(log, arm, model, side, joints, window) -> list[int]:
+    """The joint indices to identify, after checking the arguments of :func:`identify`."""
+    from .excitation import _joint_indices
+
+    if model not in MODELS:
+        raise ParameterError(f"identify: model must be one of {MODELS}, got {model!r}.")
+    if side not in SIDES:
+        raise ParameterError(f"identify: side must be one of {SIDES}, got {side!r}.")
+    if not isinstance(log, RobotLog):
+        raise ParameterError(
+            f"identify: expected a fjr_pin.RobotLog, got {type(log).__name__}. Fix: "
+            "RobotLog.load(path)."
+        )
+    log.check(arm)
+    if side == "motor":
+        log.require_flexible("identify(side='motor')")
+    idx = _joint_indices(arm, joints)
+    if log.t[-1] - log.t[0] < 20 * window:
+        raise ParameterError(
+            f"identify: the log lasts {log.t[-1] - log.t[0]:.3g} s; need at least {20 * window:g} s "
+            "of excitation (fjr-pin excite writes one)."
+        )
+    return idx
+
+
+def _balance(log, arm, side):
+    """(position, balance y = u − known terms, notes) of the side the friction acts on."""
+    notes = []
+    if side == "motor":
+        pos = np.asarray(log.theta)
+        y_all = np.asarray(log.tau_m) - np.asarray(log.tau_J)
+    else:
+        pos = np.asarray(log.q)
+        y_all = _link_balance(log, arm)
+        notes.append(
+            "link side: F = u - RNEA(q, dq, ddq) with u = "
+            + ("tau_J" if log.tau_J is not None else "tau_m")
+        )
+    return pos, y_all, notes
+
+
 #: Relative speed change between neighbouring windows that still counts as steady.
 STEADY_TOL = 0.1
 #: B is fitted where |v| > SLIDE_VS · vs (sliding).
 SLIDE_VS = 5.0
+#: Cut-off frequencies [Hz] of the zero-phase low-pass of the K, B/static and LuGre stages.
 K_CUTOFF = 10.0
 B_CUTOFF = 20.0
 LUGRE_CUTOFF = 10.0
@@ -529,160 +533,212 @@ def _static_fit(model, v, Fm):
     )
 
 
+class _SteadyFit(NamedTuple):
+    """Stages 2-3 of a joint: the steady points, the curve fitted to them, and B."""
+
+    v: np.ndarray  # steady-window speeds [rad/s]
+    F: np.ndarray  # their mean friction force [N·m]
+    params: dict  # the curve's parameters
+    stderr: dict  # their standard errors
+    curve: Callable  # F(v, x) of the curve
+    x: np.ndarray  # the curve's parameter vector
+    B: float  # motor inertia [kg·m²] (0 on the link side)
+    B_stderr: float | None  # its standard error (None on the link side)
+
+
 def _identify_joint(model, side, dt, pos, vel, y, window, log, j):
+    """Friction, B, K, their standard errors, the fit error and plot data of joint ``j``."""
     notes = []
     out: dict = {}
     stderr: dict = {}
     t = np.asarray(log.t)
     # 1. stiffness
     if log.theta is not None and log.tau_J is not None:
-        # the same zero-phase smoothing S on both sides keeps S(tau_J) = K S(d) + c
-        # exact and lowers the encoder noise in d (an errors-in-variables bias of K)
-        # and lowers the encoder noise in d (an errors-in-variables bias of K); what is
-        # left of it, g σ_d² (σ_d from the second differences, g = the filter's noise
-        # gain), is taken out of var(S d): K = cov(S d, S τ_J) / (var(S d) − g σ_d²).
-        d_raw = np.asarray(log.theta)[:, j] - np.asarray(log.q)[:, j]
-        d = smooth(d_raw, dt, K_CUTOFF)
-        tj = smooth(np.asarray(log.tau_J)[:, j], dt, K_CUTOFF)
-        gain = noise_gain(dt, K_CUTOFF)
-        var_noise = gain * white_noise_variance(d_raw)
-        dc, tc = d - d.mean(), tj - tj.mean()
-        signal = dc @ dc - d.size * var_noise
-        if signal < 2.0 * d.size * var_noise:
-            notes.append(
-                f"K not identifiable: the spring deflection (std {np.std(d):.3g} rad filtered) is "
-                f"at the encoder noise level ({np.sqrt(var_noise):.3g} rad); the joint's link "
-                "is too light to load it. Fix: excite with the link loaded (gravity, a payload)."
-            )
-            K = float("nan")
-        else:
-            K = float(dc @ tc / signal)
-        c = float(tj.mean() - K * d.mean())
-        se_k = float("inf")
-        if np.isfinite(K):
-            A = np.column_stack([d, np.ones_like(d)])
-            _, se, _ = _lsq(lambda p: A @ p - tj, np.array([K, c]))
-            se_k = float(se[0] / np.sqrt(gain))  # the filtered residual: ~N·g independent samples
-        out["K"], stderr["K"] = K, se_k
-        if abs(c) > 0.01:
-            notes.append(f"JTS offset {c:.4g} N*m fitted with K")
+        out["K"], stderr["K"], k_notes = _fit_stiffness(log, j, dt)
+        notes += k_notes
     # 2-3. static curve and B. The discrete motor balance B (θ_{k+1} − 2θ_k + θ_{k−1})/h² =
     # y_k − F_k, smoothed by S on both sides (S commutes with the difference).
     pos_b = smooth(pos, dt, B_CUTOFF)
     acc = second_difference(pos_b, dt)
     y_b = smooth(y, dt, B_CUTOFF)
-    B = 0.0
     motor = side == "motor"
-    for _ in range(3 if motor else 1):
-        v_pts, F_pts, _w = _steady_points(t, pos, y_b, acc, B, window, dt)
-        static, static_se, Fcurve, xs = _static_fit(model, v_pts, F_pts)
-        if not motor:
-            break
-        vs_hat = static.get("vs", 0.0)
-        # in sliding (|v| > 3 vs), with a second regressor a/|v|: the friction's lag
-        # behind the velocity (LuGre's bristles, and the plant's discrete scheme, whose
-        # force is g(v) v⁺/|v|, i.e. an apparent inertia g·h/|v|) adds c·a/|v| to the
-        # balance; fitting B alone would lump it into B
-        slide = np.abs(vel) > min(max(SLIDE_VS * vs_hat, 1e-3), 0.5 * np.max(np.abs(vel)))
-        r = y_b[slide] - smooth(Fcurve(vel, xs), dt, B_CUTOFF)[slide]
-        a = acc[slide]
-        if a.size < 10 or not np.any(np.abs(a) > 0):
-            raise ParameterError(
-                "identify: no accelerating sliding samples to identify B. Fix: an excitation "
-                "with speed changes (fjr-pin excite)."
-            )
-        lag = a / np.abs(vel[slide])
-        A = np.column_stack([a, lag])
-        x0 = np.linalg.lstsq(A, r, rcond=None)[0]
-        xb, seb, _ = _lsq(lambda p, A=A, r=r: A @ p - r, x0)
-        B = float(xb[0])
-        # the residual is low-passed: ~N·g independent samples (g the noise gain)
-        stderr["B"] = float(seb[0] / np.sqrt(noise_gain(dt, B_CUTOFF)))
+    fit = _fit_steady(model, motor, t, pos, vel, y_b, acc, window, dt)
     if motor:
-        out["B"] = B
-    stderr.update(static_se)
-    friction = dict(static)
+        out["B"] = fit.B
+        stderr["B"] = fit.B_stderr
+    stderr.update(fit.stderr)
+    friction = dict(fit.params)
     # 4. LuGre dynamics on the slow segments (|v| < vs for >= 0.6 s: the small
     # oscillations, rests). Inside them the motion is slow, so a low-pass of the
     # position (which noise in |v| needs: it would relax the bristles, ż = v − σ0|v|z/g)
     # does not distort the stick-slip; each segment's simulation starts 0.2 s in, from
     # z0 = F/σ0 (the force at that sample, the bristle holding it).
-    F_model = smooth(Fcurve(vel, xs), dt, B_CUTOFF)
-    target = y_b - B * acc
+    F_model = smooth(fit.curve(vel, fit.x), dt, B_CUTOFF)
+    target = y_b - fit.B * acc
     if model == "lugre":
-        fc, fs, vs, s2 = static["fc"], static["fs"], static["vs"], static["sigma2"]
-        fs = max(fs, fc)
-        pos_l = smooth(pos, dt, LUGRE_CUTOFF)
-        v_new = np.empty_like(pos_l)
-        v_new[:-1] = np.diff(pos_l) / dt
-        v_new[-1] = v_new[-2]
-        target_l = smooth(y, dt, LUGRE_CUTOFF) - B * second_difference(pos_l, dt)
-        segs = _slow_segments(np.abs(smooth(vel, dt, LUGRE_CUTOFF)) < vs, dt, pos_l)
-        if not segs:
-            raise ParameterError(
-                "identify(model='lugre'): no slow segment (|dtheta| < vs for >= 0.6 s with "
-                "motion) for the bristle dynamics. Fix: add small-amplitude oscillations "
-                "(fjr-pin excite does)."
-            )
-
-        def simulate(p):
-            sigma0, sigma1 = 10.0 ** p[0], p[1]
-            parts = []
-            for i0, i1 in segs:
-                z0 = float(np.mean(target_l[i0 : i0 + 10])) / sigma0
-                Fk = lugre_replay_force(v_new[i0:i1], dt, sigma0, sigma1, s2, fc, fs, vs, z0)
-                parts.append(Fk)
-            return parts
-
-        def res_lugre(p):
-            parts = simulate(p)
-            return np.concatenate(
-                [Fk - target_l[i0:i1] for Fk, (i0, i1) in zip(parts, segs, strict=True)]
-            )
-
-        # a coarse scan of log10(sigma0) first (the cost is not convex far from the optimum)
-        grid = np.linspace(1.0, 7.0, 31)
-        costs = [float(np.sum(res_lugre(np.array([g, 0.0])) ** 2)) for g in grid]
-        g0 = grid[int(np.argmin(costs))]
-        x, se, _ = _lsq(
-            res_lugre, np.array([g0, 1.0]), bounds=([0.0, 0.0], [9.0, np.inf]), x_scale=[0.1, 1.0]
+        friction, se, F_model, target, note = _fit_bristles(
+            fit.params, fit.B, dt, pos, vel, y, F_model, target
         )
-        sigma0 = 10.0 ** x[0]
-        friction = {
-            "sigma0": float(sigma0),
-            "sigma1": float(x[1]),
-            "sigma2": s2,
-            "fc": fc,
-            "fs": fs,
-            "vs": vs,
-        }
-        se = se / np.sqrt(noise_gain(dt, LUGRE_CUTOFF))  # low-passed residual, as for B
-        stderr["sigma0"] = float(sigma0 * np.log(10.0) * se[0])
-        stderr["sigma1"] = float(se[1])
-        F_model = F_model.copy()
-        target = target.copy()
-        for Fk, (i0, i1) in zip(simulate(x), segs, strict=True):
-            F_model[i0:i1] = Fk
-            target[i0:i1] = target_l[i0:i1]
-        notes.append(f"bristle dynamics fitted on {len(segs)} slow segment(s)")
+        stderr.update(se)
+        notes.append(note)
     elif model == "stribeck":
-        friction = {**static, "delta": 2.0}
+        friction = {**fit.params, "delta": 2.0}
     resid = target - F_model
     yc = y - np.mean(y)
     nrmse = float(np.sqrt(np.mean(resid**2)) / max(np.sqrt(np.mean(yc**2)), 1e-300))
     out["friction"] = friction
     out["stderr"] = stderr
-    out["asymmetry"] = _direction_levels(v_pts, F_pts)
+    out["asymmetry"] = _direction_levels(fit.v, fit.F)
     out["nrmse"] = nrmse
     step = max(1, resid.size // 4000)
     out["data"] = {
-        "v": v_pts.tolist(),
-        "F": F_pts.tolist(),
+        "v": fit.v.tolist(),
+        "F": fit.F.tolist(),
         "t": t[::step].tolist(),
         "residual": resid[::step].tolist(),
     }
     out["notes"] = notes
     return out
+
+
+def _fit_stiffness(log, j, dt) -> tuple[float, float, list[str]]:
+    """(K, its standard error, notes) of joint ``j`` from τ_J and θ − q (stage 1)."""
+    notes = []
+    # the same zero-phase smoothing S on both sides keeps S(tau_J) = K S(d) + c
+    # exact and lowers the encoder noise in d (an errors-in-variables bias of K); what is
+    # left of it, g σ_d² (σ_d from the second differences, g = the filter's noise
+    # gain), is taken out of var(S d): K = cov(S d, S τ_J) / (var(S d) − g σ_d²).
+    d_raw = np.asarray(log.theta)[:, j] - np.asarray(log.q)[:, j]
+    d = smooth(d_raw, dt, K_CUTOFF)
+    tj = smooth(np.asarray(log.tau_J)[:, j], dt, K_CUTOFF)
+    gain = noise_gain(dt, K_CUTOFF)
+    var_noise = gain * white_noise_variance(d_raw)
+    dc, tc = d - d.mean(), tj - tj.mean()
+    signal = dc @ dc - d.size * var_noise
+    if signal < 2.0 * d.size * var_noise:
+        notes.append(
+            f"K not identifiable: the spring deflection (std {np.std(d):.3g} rad filtered) is "
+            f"at the encoder noise level ({np.sqrt(var_noise):.3g} rad); the joint's link "
+            "is too light to load it. Fix: excite with the link loaded (gravity, a payload)."
+        )
+        K = float("nan")
+    else:
+        K = float(dc @ tc / signal)
+    c = float(tj.mean() - K * d.mean())
+    se_k = float("inf")
+    if np.isfinite(K):
+        A = np.column_stack([d, np.ones_like(d)])
+        _, se, _ = _lsq(lambda p: A @ p - tj, np.array([K, c]))
+        se_k = float(se[0] / np.sqrt(gain))  # the filtered residual: ~N·g independent samples
+    if abs(c) > 0.01:
+        notes.append(f"JTS offset {c:.4g} N*m fitted with K")
+    return K, se_k, notes
+
+
+def _fit_steady(model, motor, t, pos, vel, y_b, acc, window, dt) -> _SteadyFit:
+    """The steady curve and, on the motor side, B, fitted in turn three times (stages 2-3)."""
+    B = 0.0
+    se_b = None
+    for _ in range(3 if motor else 1):
+        v_pts, F_pts, _w = _steady_points(t, pos, y_b, acc, B, window, dt)
+        static, static_se, Fcurve, xs = _static_fit(model, v_pts, F_pts)
+        if not motor:
+            break
+        B, se_b = _fit_inertia(static, vel, y_b, acc, Fcurve, xs, dt)
+    return _SteadyFit(v_pts, F_pts, static, static_se, Fcurve, xs, B, se_b)
+
+
+def _fit_inertia(static, vel, y_b, acc, Fcurve, xs, dt) -> tuple[float, float]:
+    """(B, its standard error) from the sliding samples of the motor balance (stage 3)."""
+    vs_hat = static.get("vs", 0.0)
+    # in sliding (|v| > 3 vs), with a second regressor a/|v|: the friction's lag
+    # behind the velocity (LuGre's bristles, and the plant's discrete scheme, whose
+    # force is g(v) v⁺/|v|, i.e. an apparent inertia g·h/|v|) adds c·a/|v| to the
+    # balance; fitting B alone would lump it into B
+    slide = np.abs(vel) > min(max(SLIDE_VS * vs_hat, 1e-3), 0.5 * np.max(np.abs(vel)))
+    r = y_b[slide] - smooth(Fcurve(vel, xs), dt, B_CUTOFF)[slide]
+    a = acc[slide]
+    if a.size < 10 or not np.any(np.abs(a) > 0):
+        raise ParameterError(
+            "identify: no accelerating sliding samples to identify B. Fix: an excitation "
+            "with speed changes (fjr-pin excite)."
+        )
+    lag = a / np.abs(vel[slide])
+    A = np.column_stack([a, lag])
+    x0 = np.linalg.lstsq(A, r, rcond=None)[0]
+    xb, seb, _ = _lsq(lambda p, A=A, r=r: A @ p - r, x0)
+    # the residual is low-passed: ~N·g independent samples (g the noise gain)
+    return float(xb[0]), float(seb[0] / np.sqrt(noise_gain(dt, B_CUTOFF)))
+
+
+def _bristle_segments(vs, B, dt, pos, vel, y):
+    """(slow segments, low-passed velocity, balance target) for the LuGre fit (stage 4)."""
+    pos_l = smooth(pos, dt, LUGRE_CUTOFF)
+    v_new = np.empty_like(pos_l)
+    v_new[:-1] = np.diff(pos_l) / dt
+    v_new[-1] = v_new[-2]
+    target_l = smooth(y, dt, LUGRE_CUTOFF) - B * second_difference(pos_l, dt)
+    segs = _slow_segments(np.abs(smooth(vel, dt, LUGRE_CUTOFF)) < vs, dt, pos_l)
+    if not segs:
+        raise ParameterError(
+            "identify(model='lugre'): no slow segment (|dtheta| < vs for >= 0.6 s with "
+            "motion) for the bristle dynamics. Fix: add small-amplitude oscillations "
+            "(fjr-pin excite does)."
+        )
+    return segs, v_new, target_l
+
+
+def _fit_bristles(static, B, dt, pos, vel, y, F_model, target):
+    """LuGre σ0, σ1 on the slow segments: (friction, stderr, F_model, target, note) (stage 4)."""
+    fc, fs, vs, s2 = static["fc"], static["fs"], static["vs"], static["sigma2"]
+    fs = max(fs, fc)
+    segs, v_new, target_l = _bristle_segments(vs, B, dt, pos, vel, y)
+
+    def simulate(p):
+        sigma0, sigma1 = 10.0 ** p[0], p[1]
+        parts = []
+        for i0, i1 in segs:
+            z0 = float(np.mean(target_l[i0 : i0 + 10])) / sigma0
+            Fk = lugre_replay_force(v_new[i0:i1], dt, sigma0, sigma1, s2, fc, fs, vs, z0)
+            parts.append(Fk)
+        return parts
+
+    def res_lugre(p):
+        parts = simulate(p)
+        return np.concatenate(
+            [Fk - target_l[i0:i1] for Fk, (i0, i1) in zip(parts, segs, strict=True)]
+        )
+
+    # a coarse scan of log10(sigma0) first (the cost is not convex far from the optimum)
+    grid = np.linspace(1.0, 7.0, 31)
+    costs = [float(np.sum(res_lugre(np.array([g, 0.0])) ** 2)) for g in grid]
+    g0 = grid[int(np.argmin(costs))]
+    x, se, _ = _lsq(
+        res_lugre, np.array([g0, 1.0]), bounds=([0.0, 0.0], [9.0, np.inf]), x_scale=[0.1, 1.0]
+    )
+    sigma0 = 10.0 ** x[0]
+    friction = {
+        "sigma0": float(sigma0),
+        "sigma1": float(x[1]),
+        "sigma2": s2,
+        "fc": fc,
+        "fs": fs,
+        "vs": vs,
+    }
+    se = se / np.sqrt(noise_gain(dt, LUGRE_CUTOFF))  # low-passed residual, as for B
+    stderr = {"sigma0": float(sigma0 * np.log(10.0) * se[0]), "sigma1": float(se[1])}
+    F_model = F_model.copy()
+    target = target.copy()
+    for Fk, (i0, i1) in zip(simulate(x), segs, strict=True):
+        F_model[i0:i1] = Fk
+        target[i0:i1] = target_l[i0:i1]
+    return (
+        friction,
+        stderr,
+        F_model,
+        target,
+        f"bristle dynamics fitted on {len(segs)} slow segment(s)",
+    )
 
 
 def _write_plots(ident: Identification, out) -> dict[str, str]:
