@@ -92,6 +92,79 @@ def _read_urdf(path: Path) -> str:
         ) from None
 
 
+# ---------------------------------------------------------------------- from_urdf's steps
+def _urdf_source(path_or_xml) -> tuple[str | None, Path | None]:
+    """(XML text, None) for a URDF string, else (None, the checked resolved file path)."""
+    text = str(path_or_xml)
+    if isinstance(path_or_xml, str) and text.lstrip().startswith("<"):
+        return text, None
+    path = Path(path_or_xml).expanduser()
+    if not path.exists():
+        raise ModelError(
+            f"URDF file {str(path)!r} does not exist. Fix: pass the path of a .urdf file, "
+            f"a URDF XML string, or one of the names {robots.available_robots()}."
+        )
+    if path.is_dir():
+        raise ModelError(f"{str(path)!r} is a folder; expected a .urdf file inside it.")
+    return None, path.resolve()
+
+
+def _build_full_model(text: str, xml: str | None, path: Path | None, where: str):
+    """(Pinocchio model of every joint, what the parser printed) of a checked URDF."""
+    with urdf_checks.capture_stderr() as noise:  # urdfdom prints on fd 2
+        try:
+            full = (
+                pin.buildModelFromXML(text)
+                if xml is not None
+                else pin.buildModelFromUrdf(str(path))
+            )
+            exc = None
+        except Exception as caught:  # Pinocchio raises ValueError/RuntimeError on bad XML
+            exc = caught
+    said = f" (parser output: {' | '.join(noise[0].splitlines())})" if noise and noise[0] else ""
+    if exc is not None:
+        raise ModelError(
+            f"could not parse {where}: {str(exc).rstrip('.')}{said}. Fix: check that it is a "
+            "valid URDF (a <robot> element with <link> and <joint> children)."
+        ) from None
+    return full, said
+
+
+def _gravity_vector(gravity) -> np.ndarray:
+    """The gravity vector [m/s²] as 3 finite floats."""
+    try:
+        g = np.asarray(gravity, dtype=float).reshape(3)
+    except (TypeError, ValueError):
+        raise ParameterError(f"gravity [m/s^2]: expected 3 numbers, got {gravity!r}.") from None
+    if not np.all(np.isfinite(g)):
+        raise ParameterError(f"gravity [m/s^2]: expected finite values, got {g}.")
+    return g
+
+
+def _lock_configuration(full: pin.Model, locked_joints, lock_configuration) -> np.ndarray:
+    """The full model's configuration at which ``locked_joints`` (checked names) are held."""
+    valid = [full.names[i] for i in range(1, full.njoints)]
+    unknown = [j for j in locked_joints if j not in valid]
+    if unknown:
+        raise ModelError(
+            f"cannot lock unknown joint(s) {unknown}; the model's joints are {valid}. "
+            "Fix: pass names from that list in locked_joints."
+        )
+    if lock_configuration is None:
+        return pin.neutral(full)
+    q_lock = np.asarray(lock_configuration, dtype=float)
+    if q_lock.shape != (full.nq,):
+        raise ParameterError(
+            f"lock_configuration: expected shape ({full.nq},) for the full model, got "
+            f"{q_lock.shape}."
+        )
+    if not np.all(np.isfinite(q_lock)):
+        raise ParameterError(
+            f"lock_configuration [rad or m]: expected finite values, got {q_lock}."
+        )
+    return q_lock
+
+
 class RobotArm:
     """A fixed-base serial or tree arm whose joints all have one degree of freedom.
 
@@ -169,76 +242,20 @@ class RobotArm:
         (:func:`fjr_pin.urdf_checks.check_mass_matrix`); a bad model raises
         :class:`~fjr_pin.errors.ModelError` naming the link or joint.
         """
-        xml: str | None = None
-        path: Path | None = None
-        text = str(path_or_xml)
-        if isinstance(path_or_xml, str) and text.lstrip().startswith("<"):
-            xml = text
-        else:
-            path = Path(path_or_xml).expanduser()
-            if not path.exists():
-                raise ModelError(
-                    f"URDF file {str(path)!r} does not exist. Fix: pass the path of a .urdf file, "
-                    f"a URDF XML string, or one of the names {robots.available_robots()}."
-                )
-            if path.is_dir():
-                raise ModelError(f"{str(path)!r} is a folder; expected a .urdf file inside it.")
-            path = path.resolve()
+        xml, path = _urdf_source(path_or_xml)
         where = "the URDF string" if xml is not None else f"URDF file {str(path)!r}"
         text = xml if xml is not None else _read_urdf(path)
         if isinstance(locked_joints, str):
             locked_joints = (locked_joints,)
         locked_joints = tuple(dict.fromkeys(locked_joints))  # drop repeats, keep order
         facts = urdf_checks.check_urdf_xml(text, where, mimic=mimic, locked=locked_joints)
-        with urdf_checks.capture_stderr() as noise:  # urdfdom prints on fd 2
-            try:
-                full = (
-                    pin.buildModelFromXML(text)
-                    if xml is not None
-                    else pin.buildModelFromUrdf(str(path))
-                )
-                exc = None
-            except Exception as caught:  # Pinocchio raises ValueError/RuntimeError on bad XML
-                exc = caught
-        said = (
-            f" (parser output: {' | '.join(noise[0].splitlines())})" if noise and noise[0] else ""
-        )
-        if exc is not None:
-            raise ModelError(
-                f"could not parse {where}: {str(exc).rstrip('.')}{said}. Fix: check that it is a "
-                "valid URDF (a <robot> element with <link> and <joint> children)."
-            ) from None
+        full, said = _build_full_model(text, xml, path, where)
         urdf_checks.check_built_model(full, facts, where + said)
         if said:  # loaded, but the parser had something to say: not silently dropped
             warnings.warn(f"{where} loaded; the URDF parser reported:{said}", stacklevel=2)
-        try:
-            g = np.asarray(gravity, dtype=float).reshape(3)
-        except (TypeError, ValueError):
-            raise ParameterError(f"gravity [m/s^2]: expected 3 numbers, got {gravity!r}.") from None
-        if not np.all(np.isfinite(g)):
-            raise ParameterError(f"gravity [m/s^2]: expected finite values, got {g}.")
+        g = _gravity_vector(gravity)
         full.gravity.linear = g
-
-        valid = [full.names[i] for i in range(1, full.njoints)]
-        unknown = [j for j in locked_joints if j not in valid]
-        if unknown:
-            raise ModelError(
-                f"cannot lock unknown joint(s) {unknown}; the model's joints are {valid}. "
-                "Fix: pass names from that list in locked_joints."
-            )
-        if lock_configuration is None:
-            q_lock = pin.neutral(full)
-        else:
-            q_lock = np.asarray(lock_configuration, dtype=float)
-            if q_lock.shape != (full.nq,):
-                raise ParameterError(
-                    f"lock_configuration: expected shape ({full.nq},) for the full model, got "
-                    f"{q_lock.shape}."
-                )
-            if not np.all(np.isfinite(q_lock)):
-                raise ParameterError(
-                    f"lock_configuration [rad or m]: expected finite values, got {q_lock}."
-                )
+        q_lock = _lock_configuration(full, locked_joints, lock_configuration)
         ids = tuple(full.getJointId(j) for j in locked_joints)
         try:
             model = pin.buildReducedModel(full, list(ids), q_lock) if ids else full
