@@ -157,6 +157,20 @@ def excitation(
     q0 = np.asarray(arm.home() if q0 is None else q0, dtype=float)
     if q0.shape != (n,):
         raise ParameterError(f"excitation: q0 must have {n} entries, got shape {q0.shape}.")
+    speeds, vmax = _plateau_speeds(arm, idx, v_min, v_max, levels)
+    vr = vmax / 4 if v_ramp is None else float(v_ramp)
+    profile = _Profile(dt)
+    profile.add("rest", np.zeros(int(round(rest / dt))))
+    profile.add_plateaus(speeds, hold, min_travel, a_max)
+    profile.add_ramps(vr, ramp_time, a_max, rest)
+    profile.add_oscillations(amplitudes, frequency, cycles, rest)
+    q, dq = _joint_reference(arm, idx, q0, profile.velocity(), dt, margin)
+    t = np.arange(q.shape[0]) * dt
+    return Excitation(t=t, q=q, dq=dq, joints=tuple(idx), segments=tuple(profile.segs))
+
+
+def _plateau_speeds(arm, idx, v_min, v_max, levels) -> tuple[np.ndarray, float]:
+    """(log-spaced plateau speeds, the fastest one) [rad/s], v_max capped by the joints."""
     vel_lim = np.asarray(arm.velocity_limits, dtype=float)
     vel_lim = np.where(np.isfinite(vel_lim) & (vel_lim > 0), vel_lim, np.inf)
     vmax = float(min(v_max, 0.5 * np.min(vel_lim[list(idx)])))
@@ -165,46 +179,71 @@ def excitation(
             f"excitation: expected 0 < v_min < v_max [rad/s], got v_min={v_min}, v_max={vmax:g} "
             "(v_max capped at half the velocity limit)."
         )
-    speeds = np.geomspace(v_min, vmax, int(levels))
-    vr = vmax / 4 if v_ramp is None else float(v_ramp)
-    v: list[np.ndarray] = []
-    segs: list[tuple[str, float, float]] = []
+    return np.geomspace(v_min, vmax, int(levels)), vmax
 
-    def now():
-        return sum(len(x) for x in v) * dt
 
-    def add(kind, samples):
-        t0 = now()
-        v.append(np.asarray(samples, dtype=float))
+class _Profile:
+    """The excitation's velocity [rad/s], built phase by phase, and its labelled segments."""
+
+    def __init__(self, dt: float):
+        self.dt = dt
+        self.v: list[np.ndarray] = []
+        self.segs: list[tuple[str, float, float]] = []
+
+    def now(self) -> float:
+        """Time at the end of what is built so far [s]."""
+        return sum(len(x) for x in self.v) * self.dt
+
+    def add(self, kind: str, samples) -> None:
+        """Append velocity samples; a non-empty ``kind`` records them as a segment."""
+        t0 = self.now()
+        self.v.append(np.asarray(samples, dtype=float))
         if kind:
-            segs.append((kind, t0, now()))
+            self.segs.append((kind, t0, self.now()))
 
-    add("rest", np.zeros(int(round(rest / dt))))
-    for s in speeds:
-        T = max(hold, min_travel / s)
+    def add_plateaus(self, speeds, hold, min_travel, a_max) -> None:
+        """Constant-velocity plateaus at each speed, both directions, with rests between."""
+        dt = self.dt
+        for s in speeds:
+            T = max(hold, min_travel / s)
+            for sign in (1.0, -1.0):
+                self.add("", _blend(0.0, sign * s, a_max, dt))
+                self.add("plateau", np.full(int(round(T / dt)), sign * s))
+                self.add("", _blend(sign * s, 0.0, a_max, dt))
+                self.add("rest", np.zeros(int(round(0.2 / dt))))
+
+    def add_ramps(self, vr, ramp_time, a_max, rest) -> None:
+        """Slow ramps −vr → +vr and back (the Stribeck region crossed at low speed)."""
+        dt = self.dt
+        m = int(round(ramp_time / dt))
         for sign in (1.0, -1.0):
-            add("", _blend(0.0, sign * s, a_max, dt))
-            add("plateau", np.full(int(round(T / dt)), sign * s))
-            add("", _blend(sign * s, 0.0, a_max, dt))
-            add("rest", np.zeros(int(round(0.2 / dt))))
-    m = int(round(ramp_time / dt))
-    for sign in (1.0, -1.0):
-        add("", _blend(0.0, -sign * vr, a_max, dt))
-        add("ramp", -sign * vr + 2 * sign * vr * np.arange(1, m + 1) / m)
-        add("", _blend(sign * vr, 0.0, a_max, dt))
-        add("rest", np.zeros(int(round(rest / dt))))
-    w = 2 * np.pi * frequency
-    mc = int(round(cycles / frequency / dt))
-    tt = np.arange(1, mc + 1) * dt
-    for A in amplitudes:
-        add("presliding", 0.5 * A * w * np.sin(w * tt))
-        add("rest", np.zeros(int(round(rest / dt))))
-    vel = np.concatenate([np.zeros(1), *v])
+            self.add("", _blend(0.0, -sign * vr, a_max, dt))
+            self.add("ramp", -sign * vr + 2 * sign * vr * np.arange(1, m + 1) / m)
+            self.add("", _blend(sign * vr, 0.0, a_max, dt))
+            self.add("rest", np.zeros(int(round(rest / dt))))
+
+    def add_oscillations(self, amplitudes, frequency, cycles, rest) -> None:
+        """Small sinusoidal oscillations (pre-sliding), one block per amplitude."""
+        dt = self.dt
+        w = 2 * np.pi * frequency
+        mc = int(round(cycles / frequency / dt))
+        tt = np.arange(1, mc + 1) * dt
+        for A in amplitudes:
+            self.add("presliding", 0.5 * A * w * np.sin(w * tt))
+            self.add("rest", np.zeros(int(round(rest / dt))))
+
+    def velocity(self) -> np.ndarray:
+        """The whole velocity profile, from rest at t = 0."""
+        return np.concatenate([np.zeros(1), *self.v])
+
+
+def _joint_reference(arm, idx, q0, vel, dt, margin) -> tuple[np.ndarray, np.ndarray]:
+    """(q, q̇) of every joint: ``vel`` integrated on the moving joints, limits checked."""
     # trapezoid integration: q_k = q_{k-1} + dt (v_{k-1} + v_k)/2
     pos = np.concatenate([[0.0], np.cumsum(0.5 * dt * (vel[1:] + vel[:-1]))])
     N = vel.size
     q = np.tile(q0, (N, 1))
-    dq = np.zeros((N, n))
+    dq = np.zeros((N, arm.nv))
     lo = np.asarray(arm.lower_limits, dtype=float) + margin
     hi = np.asarray(arm.upper_limits, dtype=float) - margin
     for j in idx:
@@ -217,8 +256,7 @@ def excitation(
                 f"{q[:, j].min():.4g}..{q[:, j].max():.4g} rad from q0 = {q0[j]:.4g}). Fix: start "
                 "further from the limits (q0), or lower v_max / hold / min_travel."
             )
-    t = np.arange(N) * dt
-    return Excitation(t=t, q=q, dq=dq, joints=tuple(idx), segments=tuple(segs))
+    return q, dq
 
 
 def _joint_indices(arm, joints) -> tuple[int, ...]:
@@ -281,18 +319,7 @@ def simulate_log(
     from .simulation import simulate
 
     plant = FlexibleJointPlant(arm, joints)
-    B = plant.B
-    w = 2 * np.pi * 20.0
-    kp = B * w**2 if kp is None else kp
-    if kd is None:
-        # ζ = 0.7, and at least twice the steepest negative slope of the Stribeck curve
-        # (≈ 0.86 (fs − fc)/vs for the Gaussian shape): sliding through the Stribeck
-        # region stays stable instead of breaking into stick-slip
-        kd = 2 * 0.7 * B * w
-        fr = plant.friction
-        if fr is not None and hasattr(fr, "fs") and hasattr(fr, "vs"):
-            kd = np.maximum(kd, 2 * 0.86 * (np.asarray(fr.fs) - np.asarray(fr.fc)) / fr.vs)
-    ctl = MotorPD(kp, kd, trajectory)
+    ctl = MotorPD(*_tracking_gains(plant, kp, kd), trajectory)
     res = simulate(
         plant, ctl, trajectory.duration, trajectory.dt, q0=trajectory.q[0], compiled="auto"
     )
@@ -332,3 +359,19 @@ def simulate_log(
             "segments": [list(s) for s in trajectory.segments],
         },
     )
+
+
+def _tracking_gains(plant, kp, kd):
+    """(kp, kd) of :func:`simulate_log`'s motor PD, defaults filled in from B and friction."""
+    B = plant.B
+    w = 2 * np.pi * 20.0
+    kp = B * w**2 if kp is None else kp
+    if kd is None:
+        # ζ = 0.7, and at least twice the steepest negative slope of the Stribeck curve
+        # (≈ 0.86 (fs − fc)/vs for the Gaussian shape): sliding through the Stribeck
+        # region stays stable instead of breaking into stick-slip
+        kd = 2 * 0.7 * B * w
+        fr = plant.friction
+        if fr is not None and hasattr(fr, "fs") and hasattr(fr, "vs"):
+            kd = np.maximum(kd, 2 * 0.86 * (np.asarray(fr.fs) - np.asarray(fr.fc)) / fr.vs)
+    return kp, kd
