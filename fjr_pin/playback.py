@@ -39,6 +39,7 @@ import warnings
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -1082,6 +1083,43 @@ def export_html(
         The absolute path of the written file.
     """
     meshcat = _meshcat()
+    spec = _export_spec(arm, t, q, path, fps, forces, title, camera, force_scale, plots)
+    frames = _clip_frames(arm, spec)
+    window = _RecordingWindow()
+    animated = _record_scene(meshcat.Visualizer(window=window), window, arm, spec, frames)
+    _atomic_write(spec.out, _page_chunks(arm, spec, frames, animated, window.commands()))
+    return spec.out
+
+
+class _ExportSpec(NamedTuple):
+    """The checked arguments of :func:`export_html`."""
+
+    t: np.ndarray  # sample times [s]
+    q: np.ndarray  # joint positions (N, nv) [rad or m]
+    fps: float  # frame rate of the clip [1/s]
+    arrows: list  # the ForceArrow to draw
+    panels: list  # the time plots, ready for the page
+    view: CameraView | None  # the camera placement (None: framed on the motion)
+    force_scale: float | None  # arrow length per newton [m/N] (None: automatic)
+    title: str | None  # the page title (None: the robot name and the duration)
+    out: Path  # the resolved output file (its folder exists)
+
+
+class _ClipFrames(NamedTuple):
+    """The clip resampled at the frame rate, with its bounds, arrow scale and camera."""
+
+    times: np.ndarray  # frame times [s]
+    q: np.ndarray  # joint positions per frame
+    forces: list  # each arrow's force per frame [N]
+    kin: _Kinematics
+    lo: np.ndarray  # lower corner of the motion's bounding box [m]
+    hi: np.ndarray  # upper corner [m]
+    scale: float  # arrow length per newton [m/N]
+    view: CameraView
+
+
+def _export_spec(arm, t, q, path, fps, forces, title, camera, force_scale, plots) -> _ExportSpec:
+    """Check the arguments of :func:`export_html`; create the output file's folder."""
     t_arr, q_arr = _check_motion(arm, t, q)
     fps = positive_scalar(fps, "fps", "1/s")
     arrows = _check_forces(arm, forces, t_arr.size)
@@ -1101,28 +1139,37 @@ def export_html(
         )
     out.parent.mkdir(parents=True, exist_ok=True)
     out = out.resolve()
+    return _ExportSpec(t_arr, q_arr, fps, arrows, panels, view, force_scale, title, out)
 
-    times = _frame_times(t_arr, fps)
-    q_frames = _resample(t_arr, q_arr, times)
-    f_frames = [_resample(t_arr, a.force, times) for a in arrows]
+
+def _clip_frames(arm, spec: _ExportSpec) -> _ClipFrames:
+    """Resample the motion and forces at the frame rate; frame the camera when not given."""
+    times = _frame_times(spec.t, spec.fps)
+    q_frames = _resample(spec.t, spec.q, times)
+    f_frames = [_resample(spec.t, a.force, times) for a in spec.arrows]
     kin = _Kinematics(arm)
     lo, hi = _bounds(kin, q_frames)
-    scale = force_scale if force_scale is not None else _auto_force_scale(arrows, lo, hi)
+    scale = (
+        spec.force_scale if spec.force_scale is not None else _auto_force_scale(spec.arrows, lo, hi)
+    )
+    view = spec.view
     if view is None:
         box_lo, box_hi = lo, hi
-        if arrows:  # frame the arrows too
-            ends = _arrow_tails(kin, arrows, q_frames, f_frames, scale)
+        if spec.arrows:  # frame the arrows too
+            ends = _arrow_tails(kin, spec.arrows, q_frames, f_frames, scale)
             box_lo, box_hi = np.minimum(lo, ends.min(axis=0)), np.maximum(hi, ends.max(axis=0))
         # beside the plot panel the 3-D pane is about square on a laptop screen
-        view = _auto_camera(box_lo, box_hi, 1.0 if panels else _VIEW_ASPECT)
+        view = _auto_camera(box_lo, box_hi, 1.0 if spec.panels else _VIEW_ASPECT)
+    return _ClipFrames(times, q_frames, f_frames, kin, lo, hi, scale, view)
 
-    window = _RecordingWindow()
-    vis = meshcat.Visualizer(window=window)
-    viz, _ = _build_scene(vis, arm, kin, arrows, view, lo)
-    tracks = _arrow_tracks(kin, arrows, q_frames, f_frames, scale)
-    animated = len(times) > 1
+
+def _record_scene(vis, window, arm, spec: _ExportSpec, fr: _ClipFrames) -> bool:
+    """Record the scene and its clip (or one still frame) in ``window``; True if animated."""
+    viz, _ = _build_scene(vis, arm, fr.kin, spec.arrows, fr.view, fr.lo)
+    tracks = _arrow_tracks(fr.kin, spec.arrows, fr.q, fr.forces, fr.scale)
+    animated = len(fr.times) > 1
     if animated:
-        anim = _animation(vis, viz, kin, arrows, q_frames, tracks, fps)
+        anim = _animation(vis, viz, fr.kin, spec.arrows, fr.q, tracks, spec.fps)
         # An animated node takes its whole pose from the clip: a static transform that
         # the page applies after binding the clip goes stale in three.js's mixer cache
         # (seen as arrows stuck at their hidden scale), so drop those transforms.
@@ -1130,22 +1177,27 @@ def export_html(
             window.drop_transform(clip_path.lower())
         vis.set_animation(anim, play=True, repetitions=float("inf"))
     else:
-        _record_frame(vis, viz, kin, arrows, q_frames[0], [tr[0] for tr in tracks])
-    duration = float(times[-1] - times[0])
+        _record_frame(vis, viz, fr.kin, spec.arrows, fr.q[0], [tr[0] for tr in tracks])
+    return animated
+
+
+def _page_chunks(arm, spec: _ExportSpec, fr: _ClipFrames, animated: bool, commands):
+    """The page's chunks: title, overlay and the info the page script reads."""
+    duration = float(fr.times[-1] - fr.times[0])
+    title = spec.title
     if title is None:
         title = f"{arm.name}: {duration:.2f} s" if animated else f"{arm.name}"
     info = {
-        "t0": float(times[0]),
+        "t0": float(fr.times[0]),
         "duration": duration,
-        "fps": fps,
+        "fps": spec.fps,
         "animated": animated,
-        "force_scale_m_per_N": scale,
-        "frames": len(times),
-        "plots": panels,
+        "force_scale_m_per_N": fr.scale,
+        "frames": len(fr.times),
+        "plots": spec.panels,
     }
-    overlay = _overlay_html(title, arrows, scale)
-    _atomic_write(out, _html_chunks(title, overlay, info, window.commands(), panels))
-    return out
+    overlay = _overlay_html(title, spec.arrows, fr.scale)
+    return _html_chunks(title, overlay, info, commands, spec.panels)
 
 
 def _geometry_node(viz, obj) -> str:
