@@ -131,63 +131,84 @@ class SimResult:
                 path=str(path),
             )
 
-        def bad(what: str) -> FileFormatError:
-            return FileFormatError(
-                f"{where} is not a fjr-pin result: {what}. Fix: re-run the simulation "
-                "and save it again with SimResult.save (fjr-pin results hold only numeric "
-                "arrays and a JSON 'meta').",
-                path=str(path),
-            )
-
-        try:
-            size = path.stat().st_size
-            if size == 0:
-                raise bad("the file is empty (0 bytes)")
-            with path.open("rb") as fh:
-                magic = fh.read(6)
-            if magic == b"\x93NUMPY":
-                raise bad("it is a bare .npy array, not an .npz archive of named signals")
-            if magic[:2] != b"PK":
-                raise bad("it is not an .npz (zip) archive")
-            with np.load(path, allow_pickle=False) as data:
-                files = list(data.files)
-                if "t" not in files or "meta" not in files:
-                    raise bad(
-                        f"expected the arrays 't' and 'meta', found {sorted(files)[:8]} "
-                        "(an .npz of another program?)"
-                    )
-                t = np.asarray(data["t"])
-                signals = {k[4:]: np.asarray(data[k]) for k in files if k.startswith("sig:")}
-                meta_raw = data["meta"]
-        except FileFormatError:
-            raise
-        except (zipfile.BadZipFile, EOFError, zlib.error) as exc:
-            raise bad(f"the archive is truncated or corrupt ({exc})") from None
-        except ValueError as exc:  # e.g. an object array, which would need pickle
-            if "pickle" in str(exc):
-                raise bad(
-                    "an array holds Python objects (fjr-pin never writes those, and does not "
-                    "unpickle a file: that could run code)"
-                ) from None
-            raise bad(f"an array cannot be read ({exc})") from None
-        except OSError as exc:
-            raise bad(f"{exc.strerror or exc}") from None
-        if meta_raw.shape != () or meta_raw.dtype.kind != "U":
-            raise bad(
-                f"'meta' is a {meta_raw.dtype} array of shape {meta_raw.shape}, expected text"
-            )
-        try:
-            meta = json.loads(str(meta_raw))
-        except json.JSONDecodeError as exc:
-            raise bad(f"'meta' is not JSON ({exc})") from None
-        if not isinstance(meta, dict):
-            raise bad(f"'meta' is JSON {type(meta).__name__}, expected an object")
-        if t.ndim != 1 or t.dtype.kind not in "fiu":
-            raise bad(f"'t' has shape {t.shape} and dtype {t.dtype}, expected a 1-D number array")
-        for k, v in signals.items():
-            if v.dtype.kind not in "fiub" or v.shape[:1] != t.shape:
-                raise bad(
-                    f"signal {k!r} has shape {v.shape} and dtype {v.dtype}, expected numbers "
-                    f"with {t.size} samples first"
-                )
+        t, signals, meta_raw = _read_npz(path)
+        meta = _check_contents(path, t, signals, meta_raw)
         return cls(t=t, signals=signals, meta=meta)
+
+
+def _not_a_result(path: Path, what: str) -> FileFormatError:
+    """The error for a file at ``path`` that is not a fjr-pin result, saying ``what``."""
+    return FileFormatError(
+        f"{str(path)!r} is not a fjr-pin result: {what}. Fix: re-run the simulation "
+        "and save it again with SimResult.save (fjr-pin results hold only numeric "
+        "arrays and a JSON 'meta').",
+        path=str(path),
+    )
+
+
+def _read_npz(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
+    """(t, signals, raw meta) of a result archive, without unpickling anything."""
+    try:
+        size = path.stat().st_size
+        if size == 0:
+            raise _not_a_result(path, "the file is empty (0 bytes)")
+        with path.open("rb") as fh:
+            magic = fh.read(6)
+        if magic == b"\x93NUMPY":
+            raise _not_a_result(
+                path, "it is a bare .npy array, not an .npz archive of named signals"
+            )
+        if magic[:2] != b"PK":
+            raise _not_a_result(path, "it is not an .npz (zip) archive")
+        with np.load(path, allow_pickle=False) as data:
+            files = list(data.files)
+            if "t" not in files or "meta" not in files:
+                raise _not_a_result(
+                    path,
+                    f"expected the arrays 't' and 'meta', found {sorted(files)[:8]} "
+                    "(an .npz of another program?)",
+                )
+            t = np.asarray(data["t"])
+            signals = {k[4:]: np.asarray(data[k]) for k in files if k.startswith("sig:")}
+            meta_raw = data["meta"]
+    except FileFormatError:
+        raise
+    except (zipfile.BadZipFile, EOFError, zlib.error) as exc:
+        raise _not_a_result(path, f"the archive is truncated or corrupt ({exc})") from None
+    except ValueError as exc:  # e.g. an object array, which would need pickle
+        if "pickle" in str(exc):
+            raise _not_a_result(
+                path,
+                "an array holds Python objects (fjr-pin never writes those, and does not "
+                "unpickle a file: that could run code)",
+            ) from None
+        raise _not_a_result(path, f"an array cannot be read ({exc})") from None
+    except OSError as exc:
+        raise _not_a_result(path, f"{exc.strerror or exc}") from None
+    return t, signals, meta_raw
+
+
+def _check_contents(path: Path, t, signals, meta_raw) -> dict:
+    """The metadata of a result archive, after checking it and the arrays' types and shapes."""
+    if meta_raw.shape != () or meta_raw.dtype.kind != "U":
+        raise _not_a_result(
+            path, f"'meta' is a {meta_raw.dtype} array of shape {meta_raw.shape}, expected text"
+        )
+    try:
+        meta = json.loads(str(meta_raw))
+    except json.JSONDecodeError as exc:
+        raise _not_a_result(path, f"'meta' is not JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise _not_a_result(path, f"'meta' is JSON {type(meta).__name__}, expected an object")
+    if t.ndim != 1 or t.dtype.kind not in "fiu":
+        raise _not_a_result(
+            path, f"'t' has shape {t.shape} and dtype {t.dtype}, expected a 1-D number array"
+        )
+    for k, v in signals.items():
+        if v.dtype.kind not in "fiub" or v.shape[:1] != t.shape:
+            raise _not_a_result(
+                path,
+                f"signal {k!r} has shape {v.shape} and dtype {v.dtype}, expected numbers "
+                f"with {t.size} samples first",
+            )
+    return meta
