@@ -134,8 +134,17 @@ def info_lines(arm: RobotArm, q: np.ndarray | None = None) -> list[str]:
     q = arm.neutral() if q is None else q
     g = arm.gravity_torque(q)  # validates q (length, finiteness) before anything prints
     M = arm.mass_matrix(q)
-    names = arm.joint_names
+    return [
+        *_info_summary(arm),
+        *_info_joints(arm),
+        *_info_configuration(arm, q, q_is_neutral),
+        *_info_dynamics(arm, g, M),
+        *_info_links(arm),
+    ]
 
+
+def _info_summary(arm: RobotArm) -> list[str]:
+    """The head of ``fjr-pin info``: name, source, DOF, mass, locked joints, gravity."""
     if arm.urdf_path is not None:
         source = str(arm.urdf_path)
     else:
@@ -153,8 +162,12 @@ def info_lines(arm: RobotArm, q: np.ndarray | None = None) -> list[str]:
     out.append(f"locked joints  {locked}")
     out.append(f"gravity        {_fmt_vec(arm.gravity)} m/s^2 (world frame)")
     out.append("")
+    return out
 
-    out.append("joints")
+
+def _info_joints(arm: RobotArm) -> list[str]:
+    """The joint table of ``fjr-pin info``: type and limits of each joint."""
+    out = ["joints"]
     header = [
         "#",
         "name",
@@ -167,7 +180,7 @@ def info_lines(arm: RobotArm, q: np.ndarray | None = None) -> list[str]:
     rows = [
         [
             str(i),
-            names[i],
+            arm.joint_names[i],
             arm.joint_types[i],
             _fmt(arm.lower_limits[i]),
             _fmt(arm.upper_limits[i]),
@@ -180,23 +193,32 @@ def info_lines(arm: RobotArm, q: np.ndarray | None = None) -> list[str]:
     if "prismatic" in arm.joint_types:
         out.append("  (prismatic joints: lower/upper [m], velocity [m/s], effort [N])")
     out.append("")
+    return out
 
+
+def _info_configuration(arm: RobotArm, q: np.ndarray, q_is_neutral: bool) -> list[str]:
+    """The configuration table of ``fjr-pin info``, marking joints outside their limits."""
     where = "neutral configuration" if q_is_neutral else "given configuration"
-    out.append(f"configuration q [rad] ({where})")
+    out = [f"configuration q [rad] ({where})"]
     outside = (q < arm.lower_limits) | (q > arm.upper_limits)
     out += _table(
         ["joint", "q", ""],
         [
             [n, _fmt(v), "(outside the joint limits)" if o else ""]
-            for n, v, o in zip(names, q, outside, strict=True)
+            for n, v, o in zip(arm.joint_names, q, outside, strict=True)
         ],
     )
     out.append("")
+    return out
 
+
+def _info_dynamics(arm: RobotArm, g: np.ndarray, M: np.ndarray) -> list[str]:
+    """The g(q) and M(q) tables of ``fjr-pin info``."""
+    names = arm.joint_names
     # round-off (e.g. 1e-17 for a joint whose axis is vertical) is shown as 0
     g = np.where(np.abs(g) < 1e-12 * max(1.0, float(np.abs(g).max())), 0.0, g)
     M = np.where(np.abs(M) < 1e-12 * max(1.0, float(np.abs(M).max())), 0.0, M)
-    out.append("gravity torque g(q) [N*m]")
+    out = ["gravity torque g(q) [N*m]"]
     out += _table(["joint", "g"], [[n, _fmt(v)] for n, v in zip(names, g, strict=True)])
     out.append("")
 
@@ -205,13 +227,18 @@ def info_lines(arm: RobotArm, q: np.ndarray | None = None) -> list[str]:
         ["", *names], [[n, *(_fmt(v) for v in row)] for n, row in zip(names, M, strict=True)]
     )
     out.append("")
-    out.append("moving links (the names --link accepts; mass from the URDF)")
+    return out
+
+
+def _info_links(arm: RobotArm) -> list[str]:
+    """The moving links of ``fjr-pin info``: the joint that moves each, and its mass."""
+    out = ["moving links (the names --link accepts; mass from the URDF)"]
     masses = _urdf_link_masses(arm)
     rows = []
     for link in arm.link_names:
         j = arm.link_parent_joint(link)
         if j >= 0:
-            rows.append([link, names[j], _fmt(masses[link]) if link in masses else "-"])
+            rows.append([link, arm.joint_names[j], _fmt(masses[link]) if link in masses else "-"])
     out += _table(["link", "moved by joint", "mass [kg]"], rows, n_text=2)
     return out
 
