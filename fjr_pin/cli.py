@@ -23,6 +23,7 @@ import numpy as np
 
 from . import __version__, cli_logs, robots
 from .arm import RobotArm
+from .cli_logs import _comma_list, _float_list_type
 from .errors import FjrPinError, ParameterError, UnknownRobotError
 from .files import check_output_dir
 
@@ -48,20 +49,8 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}{extra} (see `{self.prog} --help`)\n")
 
 
-def _comma_list(text: str) -> tuple[str, ...]:
-    """Split ``"a,b, c"`` into ``("a", "b", "c")``; an empty string gives ``()``."""
-    return tuple(part.strip() for part in text.split(",") if part.strip())
-
-
-def _float_list(text: str) -> np.ndarray:
-    """Parse ``"0.1,-0.2"`` (commas or spaces) into a float array (argparse ``type``)."""
-    parts = text.replace(",", " ").split()
-    try:
-        return np.array([float(p) for p in parts], dtype=float)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected numbers separated by commas, e.g. --q=0.2,-1.57, got {text!r}"
-        ) from None
+#: Parse ``"0.1,-0.2"`` (commas or spaces) into a float array (argparse ``type``).
+_float_list = _float_list_type("--q=0.2,-1.57")
 
 
 def did_you_mean(name: str, choices: Sequence[str]) -> str:
@@ -714,7 +703,6 @@ def run_sweep(args: argparse.Namespace) -> int:
     """Handler of ``fjr-pin sweep``."""
     import functools
     import json
-    import math
     import shutil
     import time
     from pathlib import Path
@@ -762,7 +750,29 @@ def run_sweep(args: argparse.Namespace) -> int:
         )
         return 130
     elapsed = time.perf_counter() - t0
-    from .scenarios import json_safe
+    rows, units, metric_keys = _sweep_runs(points, table)
+    summary = _sweep_summary(args.name, axes, fixed, rows, units, elapsed, table)
+    write_json(out_dir / "sweep.json", summary)
+    write_text(out_dir / "sweep.csv", _sweep_csv(axes, rows, metric_keys))
+    plotted = _sweep_plot(
+        out_dir / "sweep.png", axes, rows, metric_keys, units, only=opts.plot, name=args.name
+    )
+    if opts.json:
+        print(json.dumps(summary, indent=2, default=str))
+        return 0
+    print(f"{args.name} sweep: {len(points)} runs in {elapsed:.1f} s")
+    _print_sweep_table(rows, metric_keys, units)
+    print(
+        f"wrote {out_dir}/: sweep.json, sweep.csv"
+        + (", sweep.png" if plotted else "")
+        + ", points/"
+    )
+    return 0
+
+
+def _sweep_runs(points, table) -> tuple[list[dict], dict[str, str], list[str]]:
+    """(one dict per run: parameters and metrics or error, the units, the metric names)."""
+    import json
 
     units: dict[str, str] = {}
     metric_keys: list[str] = []
@@ -785,8 +795,15 @@ def run_sweep(args: argparse.Namespace) -> int:
             if key not in metric_keys:
                 metric_keys.append(key)
         rows.append({"parameters": pt, "metrics": metrics})
-    summary = {
-        "scenario": args.name,
+    return rows, units, metric_keys
+
+
+def _sweep_summary(name, axes, fixed, rows, units, elapsed: float, table) -> dict:
+    """sweep.json: the scenario, the grid, the fixed options, every run, units and counts."""
+    from .scenarios import json_safe
+
+    return {
+        "scenario": name,
         "vary": axes,
         "fixed": json_safe(fixed),
         "runs": rows,
@@ -795,7 +812,10 @@ def run_sweep(args: argparse.Namespace) -> int:
         "computed_runs": int(table.attrs["computed"]),
         "reused_runs": int(table.attrs["reused"]),
     }
-    write_json(out_dir / "sweep.json", summary)
+
+
+def _sweep_csv(axes: dict, rows: list[dict], metric_keys: list[str]) -> str:
+    """sweep.csv: one line per run, the varied options, the metrics, the error (quoted)."""
     header = [*axes, *metric_keys, "error"]
     lines = [",".join(header)]
     for r in rows:
@@ -804,14 +824,11 @@ def run_sweep(args: argparse.Namespace) -> int:
         cells += ["" if m.get(k) is None else str(m.get(k)) for k in metric_keys]
         cells.append('"' + r["error"].replace('"', "'") + '"' if "error" in r else "")
         lines.append(",".join(cells))
-    write_text(out_dir / "sweep.csv", "\n".join(lines) + "\n")
-    plotted = _sweep_plot(
-        out_dir / "sweep.png", axes, rows, metric_keys, units, only=opts.plot, name=args.name
-    )
-    if opts.json:
-        print(json.dumps(summary, indent=2, default=str))
-        return 0
-    print(f"{args.name} sweep: {len(points)} runs in {elapsed:.1f} s")
+    return "\n".join(lines) + "\n"
+
+
+def _print_sweep_table(rows: list[dict], metric_keys: list[str], units: dict) -> None:
+    """Print the metrics of every run (one column per run), then the failed runs' errors."""
     labels = [", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
                         for k, v in r["parameters"].items()) for r in rows]  # fmt: skip
     table_rows = []
@@ -825,12 +842,6 @@ def run_sweep(args: argparse.Namespace) -> int:
     for r, label in zip(rows, labels, strict=True):
         if "error" in r:
             print(f"  {label}: {r['error']}")
-    print(
-        f"wrote {out_dir}/: sweep.json, sweep.csv"
-        + (", sweep.png" if plotted else "")
-        + ", points/"
-    )
-    return 0
 
 
 def _is_number(v) -> bool:

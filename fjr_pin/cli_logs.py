@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -34,18 +35,37 @@ __all__ = [
 ]
 
 
-def _floats(text: str) -> np.ndarray:
-    parts = text.replace(",", " ").split()
-    try:
-        return np.array([float(p) for p in parts], dtype=float)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected numbers separated by commas, e.g. 5,5,3, got {text!r}"
-        ) from None
+# ---------------------------------------------------------------------- argument types
+# (fjr_pin.cli and observers.cli use them too)
+def _float_list_type(example: str) -> Callable[[str], np.ndarray]:
+    """An argparse ``type``: numbers separated by commas or spaces -> a float array.
+
+    ``example`` is what its error message shows, e.g. ``"5,5,3"``.
+    """
+
+    def parse(text: str) -> np.ndarray:
+        parts = text.replace(",", " ").split()
+        try:
+            return np.array([float(p) for p in parts], dtype=float)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected numbers separated by commas, e.g. {example}, got {text!r}"
+            ) from None
+
+    return parse
 
 
-def _joint_list(text: str) -> tuple[str, ...]:
-    return tuple(p.strip() for p in text.split(",") if p.strip())
+#: ``"5,5,3"`` -> ``array([5., 5., 3.])`` (the observers' per-joint gains and thresholds).
+_floats = _float_list_type("5,5,3")
+
+
+def _comma_list(text: str) -> tuple[str, ...]:
+    """Split ``"a,b, c"`` into ``("a", "b", "c")``; an empty string gives ``()``."""
+    return tuple(part.strip() for part in text.split(",") if part.strip())
+
+
+#: ``--joints J1,J2``: joint names or indices, as text.
+_joint_list = _comma_list
 
 
 def _robot_arg(p) -> None:
