@@ -22,9 +22,11 @@ Usage::
     python benchmarks/scenario_metrics.py diff before.json after.json  # two recordings
 
 Run with ``FJR_PIN_CACHE_DIR`` set to a private folder when others share the machine.
-``scenario_metrics_8bdbafd.json`` is the recording of commit 8bdbafd (before issue
-15's refactor); the refactored code gives the same bits, one new signal aside
-(``cd.isolated_joint``, the new name of ``cd.isolated_link_index``).
+``scenario_metrics_ca9e700.json`` is the recording of commit ca9e700, the start of the
+fourth session's refactor (functions split under 80 lines, the collision setting
+compiled): that code must give the same bits. It replaces the recording of 8bdbafd,
+which issue 14's arm-derived defaults (e.g. the collision scenario's contact force)
+had already left behind on purpose.
 """
 
 from __future__ import annotations
