@@ -149,6 +149,16 @@ class Sensors:
                     f"Sensors.delay[{k!r}] [samples]: expected an integer >= 0, got {v!r}. "
                     "Fix: a delay in control periods, e.g. delay={'tau_j': 2}."
                 )
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer):
+            raise ParameterError(
+                f"Sensors.seed: expected an integer >= 0 (numpy's seed), got {self.seed!r}. "
+                "Fix: e.g. seed=0; runs with equal seeds draw the same noise."
+            )
+        if self.seed < 0:
+            raise ParameterError(
+                f"Sensors.seed: expected an integer >= 0 (numpy's seed), got {self.seed}. "
+                f"Fix: seed={abs(int(self.seed))}."
+            )
 
     @property
     def ideal(self) -> bool:
