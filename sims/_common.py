@@ -156,10 +156,13 @@ def given_only(values: dict) -> dict:
     return {k: v for k, v in values.items() if given(v)}
 
 
-def chosen(value, default, shape) -> np.ndarray:
+def chosen(value, default, shape, name: str = "value") -> np.ndarray:
     """``value`` if it was passed (:func:`given`), else ``default``, as a per-joint array of
-    ``shape`` (a scalar applies to every joint)."""
-    return np.broadcast_to(np.asarray(value if given(value) else default, float), shape)
+    ``shape`` (a scalar applies to every joint); a passed value of another length is a
+    ParameterError naming ``name``."""
+    if given(value):
+        return joint_vector(value, shape[0], name)
+    return np.broadcast_to(np.asarray(default, float), shape)
 
 
 def choose_values(defaults, arm: RobotArm, q_des, options: dict, fixed: dict) -> tuple[dict, str]:
@@ -217,8 +220,8 @@ def motor_pd_gains(
     (:func:`motor_pd_stability_margin` <= 0), K_p is doubled until it is.
     """
     m = link_inertias(arm, q_des)
-    K = np.broadcast_to(np.asarray(stiffness, dtype=float), m.shape)
-    B = np.broadcast_to(np.asarray(motor_inertia, dtype=float), m.shape)
+    K = joint_vector(stiffness, m.shape[0], "stiffness", "N*m/rad")
+    B = joint_vector(motor_inertia, m.shape[0], "motor_inertia", "kg*m^2")
     J = m + B
     series = np.minimum(J * bandwidth**2 + gravity_allowance(arm, q_des), 0.5 * K)
     kp = 1.0 / (1.0 / series - 1.0 / K)
@@ -247,10 +250,8 @@ def motor_pd_poles(arm: RobotArm, q_des, stiffness, motor_inertia, damping, kp, 
     M = arm.mass_matrix(q_des)
     G = gravity_stiffness(arm, q_des)
 
-    def diag(x):
-        return np.diag(np.broadcast_to(np.asarray(x, dtype=float), (n,)))
-
-    K, B, D, P, V = (diag(x) for x in (stiffness, motor_inertia, damping, kp, kd))
+    values = dict(stiffness=stiffness, motor_inertia=motor_inertia, damping=damping, kp=kp, kd=kd)
+    K, B, D, P, V = (np.diag(joint_vector(x, n, name)) for name, x in values.items())
     Minv, Binv = np.linalg.inv(M), np.linalg.inv(B)
     Z, eye = np.zeros((n, n)), np.eye(n)
     A = np.block(
@@ -268,8 +269,7 @@ def rigid_pd_poles(arm: RobotArm, q_des, kp, kd) -> np.ndarray:
     """Eigenvalues of M δq̈ + K_d δq̇ + K_p δq = 0 at q_d (PD + exact gravity compensation) [1/s]."""
     n = arm.nv
     Minv = np.linalg.inv(arm.mass_matrix(q_des))
-    P = np.diag(np.broadcast_to(np.asarray(kp, dtype=float), (n,)))
-    V = np.diag(np.broadcast_to(np.asarray(kd, dtype=float), (n,)))
+    P, V = np.diag(joint_vector(kp, n, "kp")), np.diag(joint_vector(kd, n, "kd"))
     Z, eye = np.zeros((n, n)), np.eye(n)
     return np.linalg.eigvals(np.block([[Z, eye], [-Minv @ P, -Minv @ V]]))
 

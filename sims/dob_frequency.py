@@ -259,7 +259,7 @@ def _loop(robot, joint, kp, kd, nominal_scale, dt) -> dict:
     else:
         j = int(np.argmax(m))
     kp0, kd0 = rigid_pd_gains(m, BANDWIDTH, ZETA)
-    kp, kd = chosen(kp, kp0, m.shape), chosen(kd, kd0, m.shape)
+    kp, kd = chosen(kp, kp0, m.shape, "kp"), chosen(kd, kd0, m.shape, "kd")
     M = arm.mass_matrix(q0)
     note = (
         f"{arm.name}, gravity off, disturbance on joint {arm.joint_names[j]} (M_jj = "

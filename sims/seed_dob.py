@@ -94,7 +94,7 @@ def defaults(arm, q_des, given_values: dict) -> tuple[dict, str]:
         return out, "defaults: the report's numbers (its planar 2R arm)"
     m = link_inertias(arm, q_des)
     kp0, kd0 = rigid_pd_gains(m, BANDWIDTH, ZETA)
-    kp, kd = chosen(v.get("kp"), kp0, m.shape), chosen(v.get("kd"), kd0, m.shape)
+    kp, kd = chosen(v.get("kp"), kp0, m.shape, "kp"), chosen(v.get("kd"), kd0, m.shape, "kd")
     scale = kp / REPORT["kp"]
     out = {k: v.get(k, REPORT[k] * scale) for k in ("sigma0", "sigma1", "sigma2", "fc", "fs")}
     out.update(kp=kp, kd=kd)

@@ -54,7 +54,10 @@ def defaults(arm, q_des, stiffness=AUTO, motor_inertia=AUTO, damping=AUTO, kp=AU
     """
     m = link_inertias(arm, q_des)
     B0, K0 = elastic_joint_defaults(arm, q_des)
-    B, K = chosen(motor_inertia, B0, m.shape), chosen(stiffness, K0, m.shape)
+    B, K = (
+        chosen(motor_inertia, B0, m.shape, "motor_inertia"),
+        chosen(stiffness, K0, m.shape, "stiffness"),
+    )
     D = damping if given(damping) else spring_damping(m, B, K)
     kp0, kd0 = motor_pd_gains(arm, q_des, K, B, MOTOR_PD_BANDWIDTH, MOTOR_PD_ZETA)
     note = (
