@@ -7,14 +7,17 @@ sampled-data problem.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from .arm import RobotArm
 from .errors import DivergenceError, ParameterError
+from .step import point_jacobian_into, scaled_wrench_into, window_scale, wrench_torque_into
 
 
 def _window_check(t_start, t_end, who):
@@ -142,15 +145,11 @@ class PointForce:
             )
 
     def scale(self, t: float) -> float:
-        """Window factor in [0, 1] at time t (with the cosine ramps)."""
-        if t < self.t_start or t >= self.t_end:
-            return 0.0
-        if self.ramp <= 0:
-            return 1.0
-        up = (t - self.t_start) / self.ramp
-        down = (self.t_end - t) / self.ramp
-        s = min(1.0, up, down)
-        return 0.5 - 0.5 * np.cos(np.pi * s)
+        """Window factor in [0, 1] at time t (with the cosine ramps;
+        :func:`fjr_pin.step.window_scale`)."""
+        return float(
+            window_scale(float(t), float(self.t_start), float(self.t_end), float(self.ramp))
+        )
 
     def wrench(self, t: float) -> np.ndarray:
         """[F; moment] in world axes at time t [N, N·m] (zero outside the window)."""
@@ -164,23 +163,29 @@ class PointForce:
             if callable(self.force)
             else self.force
         )
-        out[:3] = s * np.asarray(f, dtype=float)
+        m = np.zeros(3)
         if self.moment is not None:
             m = (
                 call_signal(self.moment, t, f"{who}.moment", "N*m", ((3,),))
                 if callable(self.moment)
                 else self.moment
             )
-            out[3:] = s * np.asarray(m, dtype=float)
+        scaled_wrench_into(s, _as_float(f), _as_float(m), out)
         return out
+
+    @property
+    def constant(self) -> bool:
+        """True when force and moment are constants (no Python callable to evaluate)."""
+        return not callable(self.force) and not callable(self.moment)
 
     def joint_torque(self, arm: RobotArm, q: np.ndarray, t: float) -> np.ndarray:
         """τ_ext = Jᵀ [F; moment] at (q, t) [N·m]."""
         w = self.wrench(t)
-        if not w.any():
-            return np.zeros(arm.nv)
-        J = arm.point_jacobian(q, self.link, self.point, angular=True)
-        return J.T @ w
+        tau = np.zeros(arm.nv)
+        if w.any():
+            J = point_jacobian(arm, self.link, self.point).at(arm._q(q))
+            wrench_torque_into(J, w, tau)
+        return tau
 
 
 @dataclass(frozen=True)
@@ -234,6 +239,79 @@ class JointTorque:
                 f"np.array([5.0] + [0.0] * {arm.nv - 1}) for joint 1 only."
             )
         return np.broadcast_to(tq, (arm.nv,)).copy()
+
+
+def _as_float(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=float).reshape(-1)
+
+
+class PointJacobian:
+    """The world-aligned Jacobian of a point fixed on a link, at any q, in place.
+
+    One ``computeJointJacobians`` on a Data of its own (the arm's ``data`` is left
+    alone), then :func:`fjr_pin.step.point_jacobian_into`. The same numbers as
+    :meth:`RobotArm.point_jacobian` up to rounding; both loops of
+    :func:`fjr_pin.simulate` and the collision detector use this one.
+
+    Parameters
+    ----------
+    arm : RobotArm
+    link : str
+        Link (or frame) name.
+    point : array_like (3,)
+        The point in the link frame [m].
+    """
+
+    def __init__(self, arm: RobotArm, link: str, point):
+        model = arm.model
+        fid = arm.link_frame_id(link)
+        frame = model.frames[fid]
+        self.model, self.data, self.nv = model, model.createData(), arm.nv
+        self.joint = int(frame.parentJoint)
+        #: The point in the frame of the joint that moves the link [m].
+        self.point = _as_float(frame.placement.act(_as_float(point)))
+        support = np.zeros(arm.nv)
+        for j in model.supports[self.joint]:
+            jm = model.joints[int(j)]
+            if int(j) > 0 and jm.nv > 0:
+                support[jm.idx_v : jm.idx_v + jm.nv] = 1.0
+        #: 1.0 for the velocity columns of the joints that move the link.
+        self.support = support
+        self.out = np.zeros((6, arm.nv))
+        pin.computeJointJacobians(model, self.data, pin.neutral(model))
+
+    def sources(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(data.J (6, nv), R, p of the joint's placement): views of this Data's buffers,
+        which ``computeJointJacobians`` rewrites in place."""
+        d = self.data
+        J = d.J.reshape(6, self.nv, order="F")  # Pinocchio drops the column axis when nv = 1
+        oMi = d.oMi[self.joint]
+        return J, oMi.rotation, oMi.translation
+
+    def compute(self, q) -> None:
+        """The joint Jacobians and placements at q [rad] into this Data (no copy)."""
+        pin.computeJointJacobians(self.model, self.data, q)
+
+    def at(self, q, out: np.ndarray | None = None) -> np.ndarray:
+        """The 6×nv Jacobian of the point at q [rad] (rows: linear, then angular);
+        into ``out`` (default: a buffer of this object, overwritten by the next call)."""
+        self.compute(q)
+        out = self.out if out is None else out
+        J, R, p = self.sources()
+        point_jacobian_into(J, R, p, self.point, self.support, out)
+        return out
+
+
+_JACOBIANS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def point_jacobian(arm: RobotArm, link: str, point) -> PointJacobian:
+    """The :class:`PointJacobian` of (link, point) on ``arm``, made once per arm."""
+    key = (link, tuple(_as_float(point).tolist()))
+    per_arm = _JACOBIANS.setdefault(arm, {})
+    if key not in per_arm:
+        per_arm[key] = PointJacobian(arm, link, point)
+    return per_arm[key]
 
 
 Load = PointForce | JointTorque

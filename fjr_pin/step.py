@@ -165,3 +165,80 @@ def external_torque(loads, arm, q, t: float) -> np.ndarray:
     for load in loads:
         tau_ext = tau_ext + load.joint_torque(arm, q, t)
     return tau_ext
+
+
+# --------------------------------------------------------------------------- loads (5.)
+# The compiled loop's loads kernel (fjr_pin.fast) and the loads' own Python methods
+# (fjr_pin.loads) call these, so that τ_ext has one definition in both loops.
+
+
+@njit(cache=True)
+def window_scale(t, t_start, t_end, ramp):
+    """A load's window factor in [0, 1] at time t [s]: 0 outside [t_start, t_end), 1
+    inside, with cosine ramps of ``ramp`` [s] at both ends (0: a step)."""
+    if t < t_start or t >= t_end:
+        return 0.0
+    if ramp <= 0.0:
+        return 1.0
+    up = (t - t_start) / ramp
+    down = (t_end - t) / ramp
+    s = min(1.0, up, down)
+    return 0.5 - 0.5 * math.cos(math.pi * s)
+
+
+@njit(cache=True)
+def point_jacobian_into(J, R, p, point, support, out):
+    """The 6×nv world-aligned Jacobian of a point fixed on a joint's body, in place.
+
+    ``J``: the 6×nv joint Jacobians in world axes about the world origin (Pinocchio's
+    ``data.J`` after ``computeJointJacobians``); ``R``, ``p``: that joint's placement
+    oMi (rotation, translation [m]); ``point``: the point in the joint frame [m];
+    ``support``: 1.0 for the velocity columns of the joints that move the body, else
+    0.0. Rows 0-2: the point's linear velocity, v_O + ω × p_world; rows 3-5: ω.
+    """
+    n = J.shape[1]
+    pw = np.empty(3)
+    for i in range(3):
+        pw[i] = R[i, 0] * point[0] + R[i, 1] * point[1] + R[i, 2] * point[2] + p[i]
+    for c in range(n):
+        if support[c] == 0.0:
+            for i in range(6):
+                out[i, c] = 0.0
+            continue
+        wx, wy, wz = J[3, c], J[4, c], J[5, c]
+        out[0, c] = J[0, c] + (wy * pw[2] - wz * pw[1])
+        out[1, c] = J[1, c] + (wz * pw[0] - wx * pw[2])
+        out[2, c] = J[2, c] + (wx * pw[1] - wy * pw[0])
+        out[3, c], out[4, c], out[5, c] = wx, wy, wz
+
+
+@njit(cache=True)
+def wrench_torque_into(Jp, wrench, out):
+    """τ = Jpᵀ [F; moment] [N·m] for the 6×nv point Jacobian Jp, in place (zero for a
+    zero wrench)."""
+    n = Jp.shape[1]
+    nonzero = False
+    for i in range(6):
+        if wrench[i] != 0.0:
+            nonzero = True
+    for c in range(n):
+        acc = 0.0
+        if nonzero:
+            for i in range(6):
+                acc += Jp[i, c] * wrench[i]
+        out[c] = acc
+
+
+@njit(cache=True)
+def scaled_wrench_into(s, force, moment, out):
+    """[s·F; s·moment] (a PointForce's constant wrench in its window, scale s)."""
+    for i in range(3):
+        out[i] = s * force[i]
+        out[3 + i] = s * moment[i]
+
+
+@njit(cache=True)
+def add_into(acc, x):
+    """acc += x elementwise (the loads' sum, in the loads' order)."""
+    for i in range(acc.shape[0]):
+        acc[i] = acc[i] + x[i]

@@ -33,6 +33,7 @@ from numba.extending import register_jitable
 
 from fjr_pin.arm import RobotArm
 from fjr_pin.errors import ParameterError
+from fjr_pin.loads import point_jacobian
 from fjr_pin.protocols import (
     CompiledSpec,
     StepData,
@@ -114,27 +115,89 @@ def joint_links(arm: RobotArm) -> list[str]:
 def identify_force(arm: RobotArm, q, link: str, point, r) -> tuple[np.ndarray, float]:
     """(F̂ [N], cond): least-squares solution of r = J_cᵀ F at a point of a link.
 
-    J_c is the 3×nv world-aligned point Jacobian (:meth:`RobotArm.point_jacobian`);
-    cond = σ_max/σ_min of J_c (``inf`` when J_c has rank < 3; F̂ is then the
-    minimum-norm solution).
+    J_c is the 3×nv world-aligned point Jacobian (:func:`fjr_pin.loads.point_jacobian`,
+    the one the loads use); cond = σ_max/σ_min of J_c (``inf`` when J_c has rank < 3;
+    F̂ is then the minimum-norm solution).
     """
-    J = arm.point_jacobian(q, link, point)
+    J = point_jacobian(arm, link, point).at(arm._q(q))
     F = np.empty(3)
-    cond = least_squares_force_into(as_float(J), as_float(r), F)
+    cond = least_squares_force_into(J[:3], as_float(r), F)
     return F, float(cond)
+
+
+#: Relative size under which a singular value of J_c counts as zero (rank < 3).
+RANK_TOL = 1e-12
 
 
 @njit(cache=True)
 def least_squares_force_into(J, r, F):
-    """F = argmin ‖Jᵀ F − r‖ (LAPACK gelsd, minimum norm); returns cond(J) = σ_max/σ_min
-    (``inf`` when J has rank < 3). Compiled: ~10x less call overhead than numpy's."""
-    sol = np.linalg.lstsq(np.ascontiguousarray(J.T), r)[0]
+    """F = argmin ‖Jᵀ F − r‖ for a 3×n J, minimum norm; returns cond(J) = σ_max/σ_min
+    (``inf`` when σ_min <= RANK_TOL·σ_max, the rank-deficient case).
+
+    One-sided Jacobi SVD (Hestenes) of A = Jᵀ: plane rotations V make the three
+    columns of A V orthogonal, A V = [σ_1 u_1, σ_2 u_2, σ_3 u_3], and then
+    F = Σ_i v_i (a_iᵀ r)/σ_i² over the nonzero σ_i. Accurate to rounding for any
+    condition number, no LAPACK call and no allocation: ~0.3 µs against ~10 µs for
+    numpy's gelsd + svd on a 7×3 problem.
+    """
+    n = J.shape[1]
+    A = np.empty((n, 3))
+    for i in range(n):
+        for c in range(3):
+            A[i, c] = J[c, i]
+    V = np.eye(3)
+    for _ in range(40):
+        rotated = False
+        for a, b in ((0, 1), (0, 2), (1, 2)):
+            alpha, beta, gamma = 0.0, 0.0, 0.0
+            for i in range(n):
+                alpha += A[i, a] * A[i, a]
+                beta += A[i, b] * A[i, b]
+                gamma += A[i, a] * A[i, b]
+            if abs(gamma) <= 1e-15 * np.sqrt(alpha * beta):
+                continue
+            rotated = True
+            zeta = (beta - alpha) / (2.0 * gamma)
+            t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
+            c = 1.0 / np.sqrt(1.0 + t * t)
+            s = c * t
+            for i in range(n):
+                x, y = A[i, a], A[i, b]
+                A[i, a], A[i, b] = c * x - s * y, s * x + c * y
+            for i in range(3):
+                x, y = V[i, a], V[i, b]
+                V[i, a], V[i, b] = c * x - s * y, s * x + c * y
+        if not rotated:
+            break
+    sigma = np.empty(3)
+    for c in range(3):
+        acc = 0.0
+        for i in range(n):
+            acc += A[i, c] * A[i, c]
+        sigma[c] = np.sqrt(acc)
+    s_max, s_min = sigma.max(), sigma.min()
     for i in range(3):
-        F[i] = sol[i]
-    s = np.linalg.svd(J, full_matrices=False)[1]
-    if s[-1] > 1e-12 * max(s[0], 1e-300):
-        return s[0] / s[-1]
+        F[i] = 0.0
+    for c in range(3):
+        if sigma[c] <= RANK_TOL * s_max or sigma[c] == 0.0:
+            continue
+        proj = 0.0
+        for i in range(n):
+            proj += A[i, c] * r[i]
+        proj /= sigma[c] * sigma[c]
+        for i in range(3):
+            F[i] += V[i, c] * proj
+    if s_min > RANK_TOL * max(s_max, 1e-300):
+        return s_max / s_min
     return np.inf
+
+
+@njit(cache=True)
+def identify_rows_into(J_rows, r_rows, F_rows, cond_rows):
+    """:func:`least_squares_force_into` for every row: J_rows (m, 6, n) point Jacobians
+    (the first 3 rows used), r_rows (m, n) residuals [N·m] -> F_rows (m, 3) [N], cond_rows (m,)."""
+    for j in range(J_rows.shape[0]):
+        cond_rows[j] = least_squares_force_into(J_rows[j, :3], r_rows[j], F_rows[j])
 
 
 @njit(cache=True)
@@ -509,6 +572,19 @@ class CollisionDetector:
         self._k = k
         self._out = observer_outputs(self._names, out)
 
+    def _identify_rows(self, q_rows, r_rows) -> tuple[np.ndarray, np.ndarray]:
+        """(F̂ (m, 3) [N], cond (m,)) at m samples: what :meth:`update` computes one at a
+        time (:func:`identify_force`), with one Pinocchio call a sample and one compiled
+        pass for the m least-squares problems."""
+        jac = point_jacobian(self.arm, self.contact_link, self.contact_point)
+        m, n = q_rows.shape
+        J = np.empty((m, 6, n))
+        for j in range(m):
+            jac.at(q_rows[j], J[j])
+        F, cond = np.empty((m, 3)), np.empty(m)
+        identify_rows_into(J, np.ascontiguousarray(r_rows, dtype=float), F, cond)
+        return F, cond
+
     def compiled_finish(self, signals, t, name: str, k: int) -> None:
         """After a compiled run: F̂ and cond at the in-contact samples (at the measured
         q, as :meth:`update` does), then the events, from the recorded outputs."""
@@ -516,13 +592,10 @@ class CollisionDetector:
         collision = signals[pre + "collision"][: k + 1]
         if self.contact_link is not None:
             q = signals["meas.q"] if "meas.q" in signals else signals["q"]
-            r = signals[pre + "r"]
-            for j in np.flatnonzero(collision > 0.5):
-                F, cond = identify_force(
-                    self.arm, q[j], self.contact_link, self.contact_point, as_float(r[j])
-                )
-                signals[pre + "F_hat"][j] = F
-                signals[pre + "cond"][j] = cond
+            rows = np.flatnonzero(collision > 0.5)
+            F, cond = self._identify_rows(q[rows], signals[pre + "r"][rows])
+            signals[pre + "F_hat"][rows] = F
+            signals[pre + "cond"][rows] = cond
         flat = {key: signals[pre + key] for key in output_layout_names(self._names)}
         # only samples in contact and the first after each contact change the events
         rows = np.flatnonzero((collision > 0.5) | (np.r_[0.0, collision[:-1]] > 0.5))
