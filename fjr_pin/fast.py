@@ -46,6 +46,7 @@ from numba.extending import intrinsic
 
 from .friction import friction_is_set_valued
 from .implicit import implicit_buffer_size, implicit_flexible_step_into
+from .loads import JointTorque, PointForce, point_jacobian
 from .plant import (
     DRIFT_MAX_ITERATIONS,  # noqa: F401 (re-exported)
     DRIFT_TOL,
@@ -76,11 +77,15 @@ from .sensors import sense_into
 from .step import (
     REC_KEYS,  # noqa: F401 (re-exported)
     RecordingLayout,
+    add_into,
     command_torque_into,
     comp_add_into,
-    external_torque,
+    point_jacobian_into,
     record_friction_into,
     record_sample_into,
+    scaled_wrench_into,
+    window_scale,
+    wrench_torque_into,
 )
 
 # as_float, call_observer_kernel, observer_outputs live in fjr_pin.protocols; these
@@ -661,68 +666,68 @@ class CompiledRun:
     """A prepared compiled run: buffers, the step kernel and its Python driver."""
 
     def __init__(self, spec, ctl_spec, obs_specs, sensing=None):
-        plant, names, n_steps, dt = spec.plant, spec.names, spec.n_steps, spec.dt
-        limit, max_velocity, integrator = spec.limit, spec.max_velocity, spec.integrator
-        arm = plant.arm
-        n, nx, nz = arm.nv, plant.nx, plant.nz
-        flexible = bool(plant.flexible)
-        ctl_fn, cpar, cst, ref = ctl_spec.kernel, ctl_spec.par, ctl_spec.st, ctl_spec.inputs
-        ref = np.ascontiguousarray(ref, dtype=float)
-        fkind, ftable = plant._compiled_friction()
-        self.plant, self.n, self.nx, self.n_steps = plant, n, nx, n_steps
-        # ---- float buffer
-        blocks = {}
-        size = F_HEAD
-
-        def alloc(name, length):
-            nonlocal size
-            blocks[name] = (size, size + int(length))
-            size += int(length)
-
-        alloc("x", nx)
-        alloc("xn", nx)
-        alloc("V", N_VECTORS * n)
-        alloc("ft", 6 * n)
-        rows, cols = step_work_shape(n)
-        alloc("work", rows * cols)
-        alloc("zero_nn", n * n)
-        alloc("drift_nn", n * n)
-        implicit = integrator == "implicit" and flexible
-        alloc("impl", implicit_buffer_size(n) if implicit else 0)
-        alloc("cpar", cpar.size)
-        alloc("cst", cst.size)
-        alloc("ref", ref.size)
-        self.sensing = sensing
-        if sensing is not None:
-            sn = len(sensing.names) * n
-            alloc("spar", sensing.par.size)
-            alloc("hist", sensing.hist.size)
-            alloc("strue", sn)
-            alloc("smeas", sn)
-        for j, o in enumerate(obs_specs):
-            alloc(f"par{j}", o.par.size)
-            alloc(f"st{j}", o.st.size)
-        F = np.zeros(size)
-        F[0], F[1] = dt, max_velocity
+        plant = spec.plant
+        self.plant, self.n, self.nx, self.n_steps = plant, plant.arm.nv, plant.nx, spec.n_steps
+        self.flexible = flexible = bool(plant.flexible)
+        self.sensing, self.obs_specs, self.names = sensing, obs_specs, spec.names
+        self.symplectic = spec.integrator == "symplectic"
+        implicit = spec.integrator == "implicit" and flexible
+        ref = np.ascontiguousarray(ctl_spec.inputs, dtype=float)
+        self.blocks, size = self._allocate(ctl_spec, ref, obs_specs, sensing, implicit)
         # ---- recording columns
         self.layout = layout = RecordingLayout.of(plant, sensing is None)
-        base = layout.col_z
-        col = layout.width
-        out_cols = []
+        self.base = layout.col_z
+        col, self.out_cols = layout.width, []
         for o in obs_specs:
-            out_cols.append((col, col + output_width(o.outputs, n)))
-            col += output_width(o.outputs, n)
-        # ---- int table
+            self.out_cols.append((col, col + output_width(o.outputs, self.n)))
+            col += output_width(o.outputs, self.n)
+        self.I = self._int_table(spec, ref, implicit)
+        self.F = self._float_buffer(spec, size, ctl_spec, ref)
+        self.V = self.F[slice(*self.blocks["V"])].reshape(N_VECTORS, self.n)
+        if spec.limit is not None:
+            self.V[V_LIMIT] = spec.limit
+        if flexible:
+            self.V[V_K], self.V[V_B], self.V[V_D] = plant.K, plant.B, plant.D
+        self.R = np.empty((spec.n_steps + 1, col))  # every entry is written by the loop
+        self.kernel, self.tag = _step_kernel(
+            ctl_spec.kernel, [o.kernel for o in obs_specs], implicit
+        )
+
+    def _allocate(self, ctl_spec, ref, obs_specs, sensing, implicit):
+        """(name -> (start, end) in F, size of F) of the run's float blocks."""
+        n, nx = self.n, self.nx
+        blocks, size = {}, F_HEAD
+        rows, cols = step_work_shape(n)
+        lengths = [("x", nx), ("xn", nx), ("V", N_VECTORS * n), ("ft", 6 * n)]
+        lengths += [("work", rows * cols), ("zero_nn", n * n), ("drift_nn", n * n)]
+        lengths += [("impl", implicit_buffer_size(n) if implicit else 0)]
+        lengths += [("cpar", ctl_spec.par.size), ("cst", ctl_spec.st.size), ("ref", ref.size)]
+        if sensing is not None:
+            sn = len(sensing.names) * n
+            lengths += [("spar", sensing.par.size), ("hist", sensing.hist.size)]
+            lengths += [("strue", sn), ("smeas", sn)]
+        for j, o in enumerate(obs_specs):
+            lengths += [(f"par{j}", o.par.size), (f"st{j}", o.st.size)]
+        for name, length in lengths:
+            blocks[name] = (size, size + int(length))
+            size += int(length)
+        return blocks, size
+
+    def _int_table(self, spec, ref, implicit) -> np.ndarray:
+        """The int table I (see I_*): sizes, flags and where each block starts."""
+        blocks, n, sensing, obs_specs = self.blocks, self.n, self.sensing, self.obs_specs
         I = np.zeros(I_OBS + OBS_STRIDE * len(obs_specs), dtype=np.int64)
-        I[I_N], I[I_NX], I[I_FLEX], I[I_NZ], I[I_FKIND] = n, nx, int(flexible), nz, fkind
-        I[I_NSTEPS], I[I_LIMIT], I[I_NREF] = n_steps, int(limit is not None), ref.shape[0]
+        fkind, _ = self.plant._compiled_friction()
+        I[I_N], I[I_NX], I[I_FLEX], I[I_NZ] = n, self.nx, int(self.flexible), self.plant.nz
+        I[I_FKIND], I[I_NSTEPS], I[I_LIMIT] = fkind, spec.n_steps, int(spec.limit is not None)
+        I[I_NREF] = ref.shape[0]
         I[I_X], I[I_XN], I[I_V] = blocks["x"][0], blocks["xn"][0], blocks["V"][0]
         I[I_FT], I[I_WORK] = blocks["ft"][0], blocks["work"][0]
         I[I_CPAR], I[I_CPAR_END] = blocks["cpar"]
         I[I_CST], I[I_CST_END] = blocks["cst"]
         I[I_REF] = blocks["ref"][0]
-        I[I_COL_Z], I[I_NOBS] = base, len(obs_specs)
-        I[I_SYMP], I[I_ZERO_NN] = int(integrator == "symplectic"), blocks["zero_nn"][0]
+        I[I_COL_Z], I[I_NOBS] = self.base, len(obs_specs)
+        I[I_SYMP], I[I_ZERO_NN] = int(self.symplectic), blocks["zero_nn"][0]
         I[I_DRIFT_NN] = blocks["drift_nn"][0]
         I[I_IMPL] = blocks["impl"][0] if implicit else 0
         if sensing is not None:
@@ -730,36 +735,34 @@ class CompiledRun:
             I[I_SPAR], I[I_SPAR_END] = blocks["spar"]
             I[I_HIST], I[I_HIST_ROWS] = blocks["hist"][0], sensing.hist.shape[0]
             I[I_STRUE], I[I_SMEAS] = blocks["strue"][0], blocks["smeas"][0]
-            I[I_COL_MEAS] = layout.col_meas
-            F[blocks["spar"][0] : blocks["spar"][1]] = sensing.par
-            self.noise = np.ascontiguousarray(sensing.noise, dtype=float)
-        else:
-            self.noise = np.zeros((n_steps + 1, 0))
-        self.symplectic = integrator == "symplectic"
+            I[I_COL_MEAS] = self.layout.col_meas
         for j, o in enumerate(obs_specs):
-            par, st, onames = o.par, o.st, o.outputs
             b = I_OBS + OBS_STRIDE * j
             I[b], I[b + 1] = blocks[f"par{j}"]
             I[b + 2], I[b + 3] = blocks[f"st{j}"]
-            I[b + 4], I[b + 5] = out_cols[j]
-            comp_col = {name: c for name, c, _ in output_layout(onames, n)}.get("tau_comp")
-            I[b + 6] = -1 if comp_col is None else out_cols[j][0] + comp_col
-            F[blocks[f"par{j}"][0] : blocks[f"par{j}"][1]] = par
-            F[blocks[f"st{j}"][0] : blocks[f"st{j}"][1]] = st
-        F[blocks["ft"][0] : blocks["ft"][1]] = ftable.ravel()
-        F[blocks["cpar"][0] : blocks["cpar"][1]] = cpar
-        F[blocks["cst"][0] : blocks["cst"][1]] = cst
-        F[blocks["ref"][0] : blocks["ref"][1]] = ref.ravel()
-        V = F[blocks["V"][0] : blocks["V"][1]].reshape(N_VECTORS, n)
-        if limit is not None:
-            V[V_LIMIT] = limit
-        if flexible:
-            V[V_K], V[V_B], V[V_D] = plant.K, plant.B, plant.D
-        self.F, self.I, self.blocks, self.V = F, I, blocks, V
-        self.R = np.empty((n_steps + 1, col))  # every entry is written by the loop
-        self.out_cols, self.obs_specs, self.names = out_cols, obs_specs, names
-        self.flexible, self.base = flexible, base
-        self.kernel, self.tag = _step_kernel(ctl_fn, [o.kernel for o in obs_specs], implicit)
+            I[b + 4], I[b + 5] = self.out_cols[j]
+            comp_col = {name: c for name, c, _ in output_layout(o.outputs, n)}.get("tau_comp")
+            I[b + 6] = -1 if comp_col is None else self.out_cols[j][0] + comp_col
+        return I
+
+    def _float_buffer(self, spec, size, ctl_spec, ref) -> np.ndarray:
+        """The float buffer F: dt, max velocity, then the blocks' initial contents."""
+        F = np.zeros(size)
+        F[0], F[1] = spec.dt, spec.max_velocity
+        _, ftable = self.plant._compiled_friction()
+        contents = {"ft": ftable.ravel(), "cpar": ctl_spec.par, "cst": ctl_spec.st}
+        contents["ref"] = ref.ravel()
+        for j, o in enumerate(self.obs_specs):
+            contents[f"par{j}"], contents[f"st{j}"] = o.par, o.st
+        if self.sensing is not None:
+            contents["spar"] = self.sensing.par
+            self.noise = np.ascontiguousarray(self.sensing.noise, dtype=float)
+        else:
+            self.noise = np.zeros((spec.n_steps + 1, 0))
+        for name, value in contents.items():
+            a, b = self.blocks[name]
+            F[a:b] = value
+        return F
 
     @property
     def x(self) -> np.ndarray:
@@ -791,75 +794,56 @@ class CompiledRun:
         p = int(P.ctypes.data)
         _BUFFERS[p] = (data.M, data.C, data.g, self.F, self.I, self.R, dm.M, dm.C, dm.g)
         _BUFFERS[p] += (self.noise,)
+        self.loads = CompiledLoads(loads, arm, dt, self.n_steps, self.V[V_TAU_EXT], x[0:n])
         try:
-            return self._loop(p, P, x, loads, arm, dt, bar)
+            return self._loop(p, P, x, arm, bar)
         finally:
             _BUFFERS.pop(p, None)
+            self.loads.close()
 
-    def _loop(self, p, P, x, loads, arm, dt, bar):
-        n, kernel = self.n, self.kernel
+    def _loop(self, p, P, x, arm, bar):
+        n = self.n
         q, v = x[0:n], x[n : 2 * n]
-        model, data = arm.model, arm.data
-        crba = pin.crba
-        dm = self.meas_data
-        coriolis = pin.computeCoriolisMatrix
+        model, data, dm = arm.model, arm.data, self.meas_data
+        crba, coriolis = pin.crba, pin.computeCoriolisMatrix
         gravity = pin.computeGeneralizedGravity
-        tau_ext = self.V[V_TAU_EXT]
-        windows = []
-        for load in loads:
-            t0, t1 = getattr(load, "t_start", None), getattr(load, "t_end", None)
-            windows.append((load, -math.inf if t0 is None else t0, math.inf if t1 is None else t1))
-        ext_zero = [True]
-
-        def apply_loads(k):
-            t = k * dt
-            if any(a <= t < b for _, a, b in windows):
-                tau_ext[:] = external_torque(loads, arm, q, t)  # the Python loop's sum
-                ext_zero[0] = False
-                # user code ran: the kernel must not read a buffer it replaced
-                self._check_addresses(data, P, f"a load's joint_torque (t = {t:.4f} s)")
-            elif not ext_zero[0]:
-                tau_ext[:] = 0.0
-                ext_zero[0] = True
-
-        if self.symplectic:
-            q_new = self.x_new[0:n]
-            step_kernel = kernel
-            # only set-valued friction on a rigid arm can hold a joint through the drift
-            fkind, ftable = self.plant._compiled_friction()
-            may_hold = not self.flexible and friction_is_set_valued(fkind, ftable)
-
-            def kernel(k, p):  # the kick, then the drift's fixed point on M(q⁺)
-                status = step_kernel(k, p)
-                if status != STATUS_DRIFT:
-                    return status
-                drift_sequence(
-                    lambda: crba(model, data, q_new),
-                    lambda: step_drift(p),
-                    (lambda: step_hold(k, p)) if may_hold else None,
-                )
-                return step_finish_sensed(k, p)
-
         sensed = self.sensing is not None  # the kernel of step k senses step k + 1
         if sensed:
             a = self.blocks["smeas"][0]
             qm, vm = self.F[a : a + n], self.F[a + n : a + 2 * n]
             step_sense(0, p)
-
-        # Step 0 alone: its wall time is the kernel's compile (or cache load) time.
+        loads = self.loads.driver(p, lambda where: self._check_addresses(data, P, where))
+        kernel = self._drift_kernel(arm) if self.symplectic else self.kernel
+        status = 0
         t0c = time.perf_counter()
-        if windows:
-            apply_loads(0)
-        if sensed:  # the terms at the measured state, for the components
-            crba(model, dm, qm)
-            coriolis(model, dm, qm, vm)
-            gravity(model, dm, qm)
-        crba(model, data, q)
-        coriolis(model, data, q, v)
-        gravity(model, data, q)
+        for k in range(self.n_steps + 1):
+            if loads is not None:  # before the terms: a Python load may call Pinocchio
+                loads(k)
+            if sensed:  # the terms at the measured state, for the components
+                crba(model, dm, qm)
+                coriolis(model, dm, qm, vm)
+                gravity(model, dm, qm)
+            crba(model, data, q)
+            coriolis(model, data, q, v)
+            gravity(model, data, q)
+            if k == 0:  # its wall time is the kernel's compile (or cache load) time
+                status = self._first_call(kernel, p, t0c)
+                if not self.symplectic:
+                    kernel = self._entry()  # compiled by now
+            else:
+                status = kernel(k, p)
+                if bar is not None and k % 1000 == 0:
+                    bar.update(1000)
+            if status:
+                break
+        self._check_addresses(data, P, "the loop")
+        return (status, k) if status else (STATUS_OK, self.n_steps)
+
+    def _first_call(self, kernel, p, t0c) -> int:
+        """The kernel at step 0, with the compiling notice if it takes > 1 s."""
         notice = None
         if not getattr(self.kernel, "overloads", True):  # not yet compiled in this process
-            notice = threading.Timer(1.0, _compiling_notice)  # printed only if it takes > 1 s
+            notice = threading.Timer(1.0, _compiling_notice)
             notice.daemon = True
             notice.start()
         try:
@@ -868,34 +852,30 @@ class CompiledRun:
             if notice is not None:
                 notice.cancel()
         _COMPILE_SECONDS.setdefault(self.tag, time.perf_counter() - t0c)
-        if not self.symplectic:
-            kernel = self._entry()  # compiled by now
-        hook = None
-        if windows or bar is not None:
+        return status
 
-            def hook(k):  # loads before the step; the bar after every 1000th
-                if windows:
-                    apply_loads(k)
-                if bar is not None and k % 1000 == 0:
-                    bar.update(1000)
+    def _drift_kernel(self, arm):
+        """integrator="symplectic": the kick (the step kernel), then the drift's fixed
+        point on M(q⁺) driven from Python, then the finish."""
+        model, data = arm.model, arm.data
+        q_new = self.x_new[0 : self.n]
+        step_kernel = self.kernel
+        # only set-valued friction on a rigid arm can hold a joint through the drift
+        fkind, ftable = self.plant._compiled_friction()
+        may_hold = not self.flexible and friction_is_set_valued(fkind, ftable)
 
-        k = 0
-        if not status:
-            for k in range(1, self.n_steps + 1):
-                if hook is not None:
-                    hook(k)
-                if sensed:
-                    crba(model, dm, qm)
-                    coriolis(model, dm, qm, vm)
-                    gravity(model, dm, qm)
-                crba(model, data, q)
-                coriolis(model, data, q, v)
-                gravity(model, data, q)
-                status = kernel(k, p)
-                if status:
-                    break
-        self._check_addresses(data, P, "the loop")
-        return (status, k) if status else (STATUS_OK, self.n_steps)
+        def kernel(k, p):
+            status = step_kernel(k, p)
+            if status != STATUS_DRIFT:
+                return status
+            drift_sequence(
+                lambda: pin.crba(model, data, q_new),
+                lambda: step_drift(p),
+                (lambda: step_hold(k, p)) if may_hold else None,
+            )
+            return step_finish_sensed(k, p)
+
+        return kernel
 
     def _check_addresses(self, data, P, where: str) -> None:
         """Refuse to go on if data (or its M, C, g) is not the one the kernel reads."""
@@ -914,11 +894,7 @@ class CompiledRun:
         Calling it skips the dispatcher's argument typing (~80 ns of a ~6 µs step);
         before the first compile, or if numba changes this internal, the dispatcher.
         """
-        kernel = self.kernel
-        for sig, overload in getattr(kernel, "overloads", {}).items():
-            if len(sig) == 2 and all(str(t) == "int64" for t in sig):
-                return getattr(overload, "entry_point", kernel)
-        return kernel
+        return _entry_point(self.kernel)
 
     def address_table(self, data, meas_data=None) -> np.ndarray:
         """The int64 address table the step kernel reads its arrays from (see P_*)."""
@@ -991,3 +967,239 @@ def prepare(spec, sensing=None):
                 "importable by name"
             )
     return CompiledRun(spec, specs[0][1], [s for _, s in specs[1:]], sensing), None
+
+
+def _entry_point(kernel):
+    """A dispatcher's compiled entry point for (int64, ...) arguments once it exists
+    (calling it skips the argument typing), else the dispatcher itself."""
+    for sig, overload in getattr(kernel, "overloads", {}).items():
+        if all(str(t) == "int64" for t in sig):
+            return getattr(overload, "entry_point", kernel)
+    return kernel
+
+
+# --------------------------------------------------------------------------- loads
+# τ_ext of the built-in loads (fjr_pin.loads) in the compiled loop: per step where a
+# load is in its window, the driver makes one Pinocchio call (computeJointJacobians at
+# the true q, into a Data of the run) and one call of step_loads, which sums
+# τ_ext = Σ Jᵀ [F; moment] (PointForce) + τ (JointTorque) in the loads' order with the
+# kernels the loads' own methods call (fjr_pin.step: window_scale, point_jacobian_into,
+# wrench_torque_into), so both loops give the same bits. A load with a Python callable
+# (a force of t, a torque of t, a user's own load type) is evaluated in Python on its
+# steps, as the Python loop does, and its value read from the buffer.
+#: Load kinds: a constant PointForce; a PointForce whose wrench Python evaluates; a
+#: constant JointTorque; any other load, its joint_torque evaluated in Python.
+LOAD_POINT, LOAD_POINT_WRENCH, LOAD_JOINT, LOAD_TORQUE = range(4)
+#: The loads table L (int64): header, then LOAD_STRIDE entries per load (kind, offset
+#: of its parameters in LF, addresses of R and p of its joint's placement oMi).
+L_COUNT, L_LF, L_NLF, L_J, L_JP, L_W, L_TAU, L_HEAD = range(8)
+LOAD_STRIDE = 4
+
+#: Loads table address -> (L, LF, J, [(R, p) per load]); read only with NUMBA_DISABLE_JIT=1.
+_LOAD_BUFFERS: dict[int, tuple] = {}
+
+
+@njit(cache=True)
+def load_buffers(l, n):
+    """(L, LF, J): the loads table, the loads' float buffer, the joint Jacobians (6, n)."""
+    head = carray(i64_pointer(l), (L_HEAD,))
+    L = carray(i64_pointer(l), (L_HEAD + LOAD_STRIDE * head[L_COUNT],))
+    LF = carray(f64_pointer(L[L_LF]), (L[L_NLF],))
+    return L, LF, farray(f64_pointer(L[L_J]), (6, n))
+
+
+@njit(cache=True)
+def load_placement(L, j):
+    """(R, p) of the placement of the joint that moves load j's link."""
+    b = L_HEAD + LOAD_STRIDE * j
+    return farray(f64_pointer(L[b + 2]), (3, 3)), carray(f64_pointer(L[b + 3]), (3,))
+
+
+if numba_config.DISABLE_JIT:
+
+    def load_buffers(l, n):  # noqa: F811 - the interpreted stand-in of the kernel above
+        """(L, LF, J) of the loads table l (interpreted kernels)."""
+        return _LOAD_BUFFERS[l][:3]
+
+    def load_placement(L, j):  # noqa: F811
+        """(R, p) of load j (interpreted kernels)."""
+        return _LOAD_BUFFERS[int(L.ctypes.data)][3][j]
+
+
+@njit(cache=True)
+def step_loads(k, p, l):
+    """τ_ext at step k into V_TAU_EXT: Σ over the loads of L, in their order (zeros out
+    of their windows), as :func:`fjr_pin.step.external_torque` sums them."""
+    M, C, g, F, I, R = step_buffers(p)
+    n = I[I_N]
+    L, LF, J = load_buffers(l, n)
+    t = k * F[0]
+    tau_ext = vec(F, I, V_TAU_EXT)
+    Jp = LF[L[L_JP] : L[L_JP] + 6 * n].reshape((6, n))
+    w, tau = LF[L[L_W] : L[L_W] + 6], LF[L[L_TAU] : L[L_TAU] + n]
+    for i in range(n):
+        tau_ext[i] = 0.0
+    for j in range(L[L_COUNT]):
+        kind, a = L[L_HEAD + LOAD_STRIDE * j], L[L_HEAD + LOAD_STRIDE * j + 1]
+        if kind == LOAD_POINT or kind == LOAD_POINT_WRENCH:
+            if kind == LOAD_POINT:  # [t_start, t_end, ramp, F (3), moment (3), point, support]
+                s = window_scale(t, LF[a], LF[a + 1], LF[a + 2])
+                scaled_wrench_into(s, LF[a + 3 : a + 6], LF[a + 6 : a + 9], w)
+                if s == 0.0:
+                    for i in range(6):
+                        w[i] = 0.0
+                a += 9
+            else:  # [wrench (6, written by the driver), point, support]
+                for i in range(6):
+                    w[i] = LF[a + i]
+                a += 6
+            for i in range(6):
+                if w[i] != 0.0:
+                    Rj, pj = load_placement(L, j)
+                    point_jacobian_into(J, Rj, pj, LF[a : a + 3], LF[a + 3 : a + 3 + n], Jp)
+                    break
+            wrench_torque_into(Jp, w, tau)
+            add_into(tau_ext, tau)
+        elif kind == LOAD_JOINT:  # [t_start, t_end, torque (n)]
+            if not (t < LF[a] or t >= LF[a + 1]):
+                add_into(tau_ext, LF[a + 2 : a + 2 + n])
+            else:
+                for i in range(n):
+                    tau[i] = 0.0
+                add_into(tau_ext, tau)
+        else:  # [torque (n), written by the driver]
+            add_into(tau_ext, LF[a : a + n])
+    return 0
+
+
+class CompiledLoads:
+    """The loads of one compiled run: their buffers, and the per-step driver.
+
+    Parameters
+    ----------
+    loads : sequence
+        The run's loads (:class:`~fjr_pin.loads.PointForce`,
+        :class:`~fjr_pin.loads.JointTorque`, or any object with ``joint_torque``).
+    arm : RobotArm
+    dt : float
+        Control period [s].
+    n_steps : int
+    tau_ext : ndarray (n,)
+        The kernel's τ_ext vector (zeroed here when there are no loads).
+    q : ndarray (n,)
+        The run's true joint positions (a view of its state) [rad].
+    """
+
+    def __init__(self, loads, arm, dt, n_steps, tau_ext, q):
+        self.loads, self.arm, self.dt, self.q = tuple(loads), arm, dt, q
+        tau_ext[:] = 0.0
+        n = arm.nv
+        self.data = arm.model.createData()  # the loads' joint Jacobians, at the true q
+        pin.computeJointJacobians(arm.model, self.data, pin.neutral(arm.model))
+        parts, self.python, placements = [], [], []
+        size = 0
+        for load in self.loads:
+            kind, par, joint = _load_parameters(load, arm)
+            if kind in (LOAD_POINT_WRENCH, LOAD_TORQUE):
+                slot = (size, size + (6 if kind == LOAD_POINT_WRENCH else n))
+                self.python.append((load, kind, slot, *_window(load)))
+            placements.append(self.data.oMi[joint] if joint is not None else None)
+            parts.append((kind, size, par))
+            size += par.size
+        self.LF = LF = np.zeros(size + 6 * n + 6 + n)
+        self.L = L = np.zeros(L_HEAD + LOAD_STRIDE * len(self.loads), dtype=np.int64)
+        L[L_COUNT], L[L_NLF] = len(self.loads), LF.size
+        L[L_JP], L[L_W], L[L_TAU] = size, size + 6 * n, size + 6 * n + 6
+        L[L_LF] = _address(LF, "loads buffer", np.float64, LF.shape, "C")
+        J = self.data.J.reshape(6, n, order="F")
+        L[L_J] = _address(J, "data.J (loads)", np.float64, (6, n), "F")
+        sources = []
+        for j, ((kind, a, par), oMi) in enumerate(zip(parts, placements, strict=True)):
+            b = L_HEAD + LOAD_STRIDE * j
+            L[b], L[b + 1] = kind, a
+            LF[a : a + par.size] = par
+            if oMi is not None:
+                R, p = oMi.rotation, oMi.translation
+                L[b + 2] = _address(R, "oMi.rotation (loads)", np.float64, (3, 3), "F")
+                L[b + 3] = _address(p, "oMi.translation (loads)", np.float64, (3,), "C")
+                sources.append((R, p))
+            else:
+                sources.append(None)
+        self.l = int(L.ctypes.data)
+        _LOAD_BUFFERS[self.l] = (L, LF, J, sources)
+        self.need, self.jacobian = self._schedule(n_steps)
+
+    def _schedule(self, n_steps):
+        """(per step: call step_loads?, per step: compute the joint Jacobians first?)."""
+        t = np.arange(n_steps + 1) * self.dt  # the same doubles as k * dt
+        active = np.zeros(t.size, dtype=bool)
+        point = np.zeros(t.size, dtype=bool)
+        for load in self.loads:
+            t0, t1 = _window(load)
+            inside = (t >= t0) & (t < t1)
+            active |= inside
+            if isinstance(load, PointForce):
+                point |= inside
+        need = active.copy()
+        need[1:] |= active[:-1]  # the step after a window: τ_ext back to zero
+        return need.tolist(), point.tolist()
+
+    def driver(self, p, check):
+        """The function of k the loop calls before step k's Pinocchio calls (None
+        without loads); ``check(where)`` is called after a Python load ran."""
+        if not self.loads:
+            return None
+        model, data, q, arm, dt = self.arm.model, self.data, self.q, self.arm, self.dt
+        need, jacobian, python, LF, l = self.need, self.jacobian, self.python, self.LF, self.l
+        joint_jacobians = pin.computeJointJacobians
+        kernel = _entry_point(step_loads)
+
+        def loads(k):
+            nonlocal kernel
+            if not need[k]:
+                return
+            if jacobian[k]:
+                joint_jacobians(model, data, q)
+            t = k * dt
+            for load, kind, (a, b), t0, t1 in python:
+                if not (t0 <= t < t1):
+                    LF[a:b] = 0.0
+                elif kind == LOAD_POINT_WRENCH:
+                    LF[a:b] = load.wrench(t)
+                else:
+                    LF[a:b] = load.joint_torque(arm, q, t)
+            if python:  # user code ran: the kernel must not read a buffer it replaced
+                check(f"a load's joint_torque (t = {t:.4f} s)")
+            kernel(k, p, l)
+            if kernel is step_loads:
+                kernel = _entry_point(step_loads)
+
+        return loads
+
+    def close(self) -> None:
+        """Forget the buffers' addresses (the run is over)."""
+        _LOAD_BUFFERS.pop(self.l, None)
+
+
+def _window(load) -> tuple[float, float]:
+    """[t_start, t_end) of a load [s] (the whole run for a load without them)."""
+    t0, t1 = getattr(load, "t_start", None), getattr(load, "t_end", None)
+    return (-math.inf if t0 is None else float(t0)), (math.inf if t1 is None else float(t1))
+
+
+def _load_parameters(load, arm):
+    """(kind, parameters in LF, the joint whose placement it reads or None)."""
+    n = arm.nv
+    if isinstance(load, PointForce):
+        jac = point_jacobian(arm, load.link, load.point)
+        tail = np.concatenate([jac.point, jac.support])
+        if load.constant:
+            moment = np.zeros(3) if load.moment is None else load.moment
+            head = [load.t_start, load.t_end, load.ramp]
+            par = np.concatenate([head, np.asarray(load.force, float).ravel(), np.ravel(moment)])
+            return LOAD_POINT, np.concatenate([par, tail]).astype(float), jac.joint
+        return LOAD_POINT_WRENCH, np.concatenate([np.zeros(6), tail]), jac.joint
+    if isinstance(load, JointTorque) and not callable(load.torque):
+        tq = np.broadcast_to(np.asarray(load.torque, dtype=float), (n,))
+        return LOAD_JOINT, np.concatenate([[load.t_start, load.t_end], tq]), None
+    return LOAD_TORQUE, np.zeros(n), None

@@ -350,53 +350,92 @@ class ThresholdLogic:
 
 
 class _EventRecorder:
+    """The events of a run from its per-sample detector outputs.
+
+    Only the samples in contact and the first sample after each contact decide the
+    events; they are kept (one at a time from the Python loop, :meth:`record`; as
+    arrays after a compiled run, :meth:`record_rows`) and turned into
+    :class:`CollisionEvent` s by :meth:`events`, vectorised over each contact.
+    """
+
+    _KEYS = ("t", "contact", "over", "iso", "r", "F", "cond", "fault")
+
     def __init__(self, links: Sequence[str]):
         self.links = list(links)
-        self.closed: list[CollisionEvent] = []
-        self.open: dict | None = None
+        self._blocks: list[tuple] = []
+        self._in_contact = False
 
     def record(self, t, in_contact, over, iso, r, F=None, cond=None, fault=None):
-        if in_contact:
-            if self.open is None:
-                self.open = {
-                    "t_detect": t,
-                    "at": tuple(int(i) for i in np.flatnonzero(over)),
-                    "joints": set(),
-                    "iso": -1,
-                    "peak": np.zeros_like(r),
-                    "faults": set(),
-                }
-            ev = self.open
-            ev["joints"].update(int(i) for i in np.flatnonzero(over))
-            ev["iso"] = max(ev["iso"], iso)
-            ev["peak"] = np.maximum(ev["peak"], np.abs(r))
-            ev["F"], ev["cond"] = F, cond
-            if fault is not None:
-                ev["faults"].update(int(i) for i in np.flatnonzero(fault))
-        elif self.open is not None:
-            self.closed.append(self._make(self.open, t))
-            self.open = None
+        """One sample: t [s], in contact, joints over (bool, n), isolated joint, r [N·m],
+        F̂ [N] and cond (None without identification), fault (bool, n, or None)."""
+        if not (in_contact or self._in_contact):
+            return
+        self._in_contact = bool(in_contact)
+        if not in_contact:
+            F = cond = None
+        row = (
+            np.array([t], dtype=float), np.array([bool(in_contact)]), np.array([over], dtype=bool),
+            np.array([iso], dtype=np.int64), np.array([r], dtype=float),
+            None if F is None else np.array([F], dtype=float),
+            None if cond is None else np.array([cond], dtype=float),
+            None if fault is None else np.array([fault], dtype=bool),
+        )  # fmt: skip
+        self._blocks.append(row)
 
-    def _make(self, ev, t_release):
-        iso = ev["iso"]
-        return CollisionEvent(
-            t_detect=float(ev["t_detect"]),
-            t_release=None if t_release is None else float(t_release),
-            joints_at_detection=ev["at"],
-            joints=tuple(sorted(ev["joints"])),
-            isolated_joint=iso,
-            link=self.links[iso] if iso >= 0 else "",
-            peak_residual=ev["peak"].copy(),
-            F_hat=None if ev.get("F") is None else np.array(ev["F"]),
-            cond=ev.get("cond"),
-            fault_joints=tuple(sorted(ev["faults"])),
-        )
+    def record_rows(self, t, contact, over, iso, r, F=None, cond=None, fault=None):
+        """Many samples at once, as arrays with one row per sample (see :meth:`record`);
+        rows out of contact other than the first after a contact are dropped."""
+        contact = np.asarray(contact, dtype=bool)
+        prev = np.r_[self._in_contact, contact[:-1]] if contact.size else contact
+        keep = contact | prev
+        if contact.size:
+            self._in_contact = bool(contact[-1])
+        cols = (t, contact, over, iso, r, F, cond, fault)
+        self._blocks.append(tuple(None if c is None else np.asarray(c)[keep] for c in cols))
+
+    def _rows(self) -> dict:
+        """The kept samples, concatenated (None for a signal not recorded)."""
+        out = {}
+        for j, key in enumerate(self._KEYS):
+            parts = [b[j] for b in self._blocks]
+            if all(p is None for p in parts):
+                out[key] = None
+                continue
+            shape = {"F": (3,), "cond": ()}.get(key, ())
+            full = [np.full((len(b[0]), *shape), np.nan) if p is None else p
+                    for p, b in zip(parts, self._blocks, strict=True)]  # fmt: skip
+            out[key] = np.concatenate(full)
+        return out
 
     def events(self) -> list[CollisionEvent]:
-        out = list(self.closed)
-        if self.open is not None:
-            out.append(self._make(self.open, None))
-        return out
+        """The collisions so far (the last one open if still in contact)."""
+        if not self._blocks:
+            return []
+        rows = self._rows()
+        contact = rows["contact"]
+        edges = np.diff(np.r_[0, contact.astype(np.int8), 0])
+        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        return [self._event(rows, a, b) for a, b in zip(starts, ends, strict=True)]
+
+    def _event(self, rows, a, b) -> CollisionEvent:
+        """The event of the in-contact rows a..b-1 (released at row b, if kept)."""
+        over, F, cond, fault = rows["over"], rows["F"], rows["cond"], rows["fault"]
+        iso = max(-1, int(rows["iso"][a:b].max()))
+        has_F = F is not None and cond is not None
+        return CollisionEvent(
+            t_detect=float(rows["t"][a]),
+            t_release=float(rows["t"][b]) if b < rows["t"].size else None,
+            joints_at_detection=tuple(int(i) for i in np.flatnonzero(over[a])),
+            joints=tuple(int(i) for i in np.flatnonzero(over[a:b].any(axis=0))),
+            isolated_joint=iso,
+            link=self.links[iso] if iso >= 0 else "",
+            peak_residual=np.abs(rows["r"][a:b]).max(axis=0),
+            F_hat=np.array(F[b - 1]) if has_F else None,
+            cond=float(cond[b - 1]) if has_F else None,
+            fault_joints=()
+            if fault is None
+            else tuple(int(i) for i in np.flatnonzero(fault[a:b].any(axis=0))),
+        )
 
 
 class CollisionDetector:
@@ -596,11 +635,14 @@ class CollisionDetector:
             F, cond = self._identify_rows(q[rows], signals[pre + "r"][rows])
             signals[pre + "F_hat"][rows] = F
             signals[pre + "cond"][rows] = cond
-        flat = {key: signals[pre + key] for key in output_layout_names(self._names)}
-        # only samples in contact and the first after each contact change the events
-        rows = np.flatnonzero((collision > 0.5) | (np.r_[0.0, collision[:-1]] > 0.5))
-        for j in rows:
-            self._record(float(t[j]), {key: v[j] for key, v in flat.items()})
+        ident = self.contact_link is not None
+        self._rec.record_rows(
+            t[: k + 1], collision > 0.5, signals[pre + "joints_over"][: k + 1] > 0.5,
+            signals[pre + "isolated_joint"][: k + 1].astype(np.int64), signals[pre + "r"][: k + 1],
+            signals[pre + "F_hat"][: k + 1] if ident else None,
+            signals[pre + "cond"][: k + 1] if ident else None,
+            signals[pre + "fault"][: k + 1] > 0.5 if self.fault_ratio is not None else None,
+        )  # fmt: skip
         if self.contact_link is not None and collision[k] > 0.5:
             self._out["F_hat"] = np.array(signals[pre + "F_hat"][k])
             self._out["cond"] = np.array(signals[pre + "cond"][k])

@@ -1,0 +1,110 @@
+"""Where the collision setting's step goes: its pieces timed in one process.
+
+The contact run of ``sims.collision.run()`` with its defaults (panda, sensor noise,
+friction observer, momentum observer + CollisionDetector, MotorPD) is timed as
+``benchmarks/step_cost.py`` does (``collision_step_us``), and its parts are timed by
+wrapping them: the controller's reference table (g(q_d) per step), the noise draw,
+the compiled loop (Pinocchio calls + kernel + loads), the detector's
+``compiled_finish`` (F̂ after the run). The six Pinocchio calls of a step and the
+floor (three calls) are timed alone at the same state. Every number is µs per control
+step of the run (a part run once per run is divided by the steps).
+
+Usage: ``python benchmarks/collision_breakdown.py [--repeat 5] [--json]``; medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from contextlib import contextmanager
+
+import numpy as np
+import pinocchio as pin
+
+import fjr_pin as fp
+from fjr_pin import controllers, fast, simulation
+from observers import collision as oc
+
+
+@contextmanager
+def _timed(owner, name, into: list):
+    real = getattr(owner, name)
+
+    def wrapper(*args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return real(*args, **kwargs)
+        finally:
+            into.append(time.perf_counter() - t0)
+
+    setattr(owner, name, wrapper)
+    try:
+        yield
+    finally:
+        setattr(owner, name, real)
+
+
+def _pinocchio_us(arm, calls: int, n_iter: int = 20000) -> float:
+    """µs of ``calls`` (3 or 6) crba/Coriolis/gravity calls at the panda's home state."""
+    m = arm.model
+    datas = [arm.data, m.createData()][: calls // 3]
+    q = arm.home()
+    v = np.full(arm.nv, 0.3)
+    crba, cor, grav = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
+    t0 = time.perf_counter()
+    for _ in range(n_iter):
+        for d in datas:
+            crba(m, d, q)
+            cor(m, d, q, v)
+            grav(m, d, q)
+    return (time.perf_counter() - t0) / n_iter * 1e6
+
+
+def one_run() -> dict[str, float]:
+    """The parts of one contact run [µs per step]."""
+    from sims import collision
+
+    parts: dict[str, list] = {k: [] for k in ("simulate", "reference", "noise", "loop", "finish")}
+    with (
+        _timed(fp, "simulate", parts["simulate"]),
+        _timed(controllers, "_reference_table", parts["reference"]),
+        _timed(fp.Sensors, "draw_noise", parts["noise"]),
+        _timed(fast.CompiledRun, "_loop", parts["loop"]),
+        _timed(oc.CollisionDetector, "compiled_finish", parts["finish"]),
+    ):
+        out = collision.run()
+    res = out.results["contact"]
+    steps = len(res.t) - 1
+    # the last call of each is the contact run's (the first the calibration's)
+    return {k: v[-1] / steps * 1e6 if v else 0.0 for k, v in parts.items()}
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    arm = fp.RobotArm.load("panda")
+    one_run()  # warm: compiles or loads the kernels
+    rows = []
+    for _ in range(args.repeat):
+        r = one_run()
+        r["floor"] = _pinocchio_us(arm, 3)
+        r["six_calls"] = _pinocchio_us(arm, 6)
+        r["loop_minus_six"] = r["loop"] - r["six_calls"]
+        r["rest"] = r["simulate"] - r["loop"] - r["reference"] - r["noise"] - r["finish"]
+        rows.append(r)
+    med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+    med["ratio_to_floor"] = med["simulate"] / med["floor"]
+    if args.json:
+        print(json.dumps(med, indent=2))
+    else:
+        for k, v in med.items():
+            print(f"{k:16s} {v:8.2f}")
+    return med
+
+
+if __name__ == "__main__":
+    main()
