@@ -794,7 +794,7 @@ class CompiledRun:
         p = int(P.ctypes.data)
         _BUFFERS[p] = (data.M, data.C, data.g, self.F, self.I, self.R, dm.M, dm.C, dm.g)
         _BUFFERS[p] += (self.noise,)
-        self.loads = CompiledLoads(loads, arm, dt, self.n_steps, self.V[V_TAU_EXT], x[0:n])
+        self.loads = CompiledLoads(loads, arm, dt, self.n_steps, self.V[V_TAU_EXT], x)
         try:
             return self._loop(p, P, x, arm, bar)
         finally:
@@ -812,13 +812,14 @@ class CompiledRun:
             a = self.blocks["smeas"][0]
             qm, vm = self.F[a : a + n], self.F[a + n : a + 2 * n]
             step_sense(0, p)
-        loads = self.loads.driver(p, lambda where: self._check_addresses(data, P, where))
+        pre, need = self.loads.driver(lambda where: self._check_addresses(data, P, where))
+        loads, l = step_loads, self.loads.l  # τ_ext after the terms (it reads data.J)
         kernel = self._drift_kernel(arm) if self.symplectic else self.kernel
         status = 0
         t0c = time.perf_counter()
         for k in range(self.n_steps + 1):
-            if loads is not None:  # before the terms: a Python load may call Pinocchio
-                loads(k)
+            if pre is not None:  # before the terms: a Python load may call Pinocchio
+                pre(k)
             if sensed:  # the terms at the measured state, for the components
                 crba(model, dm, qm)
                 coriolis(model, dm, qm, vm)
@@ -826,6 +827,10 @@ class CompiledRun:
             crba(model, data, q)
             coriolis(model, data, q, v)
             gravity(model, data, q)
+            if need is not None and need[k]:
+                loads(k, p, l)
+                if loads is step_loads:  # compiled by now
+                    loads = _entry_point(step_loads)
             if k == 0:  # its wall time is the kernel's compile (or cache load) time
                 status = self._first_call(kernel, p, t0c)
                 if not self.symplectic:
@@ -1075,6 +1080,12 @@ def step_loads(k, p, l):
 class CompiledLoads:
     """The loads of one compiled run: their buffers, and the per-step driver.
 
+    The point loads read the joint Jacobians and placements (``data.J``, ``data.oMi``)
+    that ``computeCoriolisMatrix`` leaves in ``arm.data`` at the true state, so they
+    need no Pinocchio call of their own; checked at the start of the run against
+    ``computeJointJacobians`` (what the loads' own methods use, bit for bit), and if
+    a Pinocchio build differed, the run computes them itself on a Data of its own.
+
     Parameters
     ----------
     loads : sequence
@@ -1086,51 +1097,56 @@ class CompiledLoads:
     n_steps : int
     tau_ext : ndarray (n,)
         The kernel's τ_ext vector (zeroed here when there are no loads).
-    q : ndarray (n,)
-        The run's true joint positions (a view of its state) [rad].
+    x : ndarray
+        The run's true state (q, q̇ lead it) [rad, rad/s].
     """
 
-    def __init__(self, loads, arm, dt, n_steps, tau_ext, q):
-        self.loads, self.arm, self.dt, self.q = tuple(loads), arm, dt, q
-        tau_ext[:] = 0.0
+    def __init__(self, loads, arm, dt, n_steps, tau_ext, x):
+        self.loads, self.arm, self.dt = tuple(loads), arm, dt
         n = arm.nv
-        self.data = arm.model.createData()  # the loads' joint Jacobians, at the true q
-        pin.computeJointJacobians(arm.model, self.data, pin.neutral(arm.model))
-        parts, self.python, placements = [], [], []
+        self.q = x[0:n]
+        tau_ext[:] = 0.0
+        self.own_jacobians = False
+        if any(isinstance(load, PointForce) for load in self.loads):
+            self.own_jacobians = not _terms_leave_jacobians(arm, x[0:n], x[n : 2 * n])
+        self.data = arm.model.createData() if self.own_jacobians else arm.data
+        parts, self.python = [], []
         size = 0
         for load in self.loads:
             kind, par, joint = _load_parameters(load, arm)
             if kind in (LOAD_POINT_WRENCH, LOAD_TORQUE):
                 slot = (size, size + (6 if kind == LOAD_POINT_WRENCH else n))
                 self.python.append((load, kind, slot, *_window(load)))
-            placements.append(self.data.oMi[joint] if joint is not None else None)
-            parts.append((kind, size, par))
+            parts.append((kind, size, par, joint))
             size += par.size
         self.LF = LF = np.zeros(size + 6 * n + 6 + n)
         self.L = L = np.zeros(L_HEAD + LOAD_STRIDE * len(self.loads), dtype=np.int64)
         L[L_COUNT], L[L_NLF] = len(self.loads), LF.size
         L[L_JP], L[L_W], L[L_TAU] = size, size + 6 * n, size + 6 * n + 6
         L[L_LF] = _address(LF, "loads buffer", np.float64, LF.shape, "C")
-        J = self.data.J.reshape(6, n, order="F")
+        J = self.data.J.reshape(6, n, order="F")  # Pinocchio drops the axis when nv = 1
         L[L_J] = _address(J, "data.J (loads)", np.float64, (6, n), "F")
-        sources = []
-        for j, ((kind, a, par), oMi) in enumerate(zip(parts, placements, strict=True)):
-            b = L_HEAD + LOAD_STRIDE * j
-            L[b], L[b + 1] = kind, a
-            LF[a : a + par.size] = par
-            if oMi is not None:
-                R, p = oMi.rotation, oMi.translation
-                L[b + 2] = _address(R, "oMi.rotation (loads)", np.float64, (3, 3), "F")
-                L[b + 3] = _address(p, "oMi.translation (loads)", np.float64, (3,), "C")
-                sources.append((R, p))
-            else:
-                sources.append(None)
+        sources = [self._fill(j, part) for j, part in enumerate(parts)]
         self.l = int(L.ctypes.data)
         _LOAD_BUFFERS[self.l] = (L, LF, J, sources)
         self.need, self.jacobian = self._schedule(n_steps)
 
+    def _fill(self, j, part):
+        """Load j's entries of L and LF; its (R, p) views (None without a link)."""
+        kind, a, par, joint = part
+        b = L_HEAD + LOAD_STRIDE * j
+        self.L[b], self.L[b + 1] = kind, a
+        self.LF[a : a + par.size] = par
+        if joint is None:
+            return None
+        oMi = self.data.oMi[joint]
+        R, p = oMi.rotation, oMi.translation
+        self.L[b + 2] = _address(R, "oMi.rotation (loads)", np.float64, (3, 3), "F")
+        self.L[b + 3] = _address(p, "oMi.translation (loads)", np.float64, (3,), "C")
+        return R, p
+
     def _schedule(self, n_steps):
-        """(per step: call step_loads?, per step: compute the joint Jacobians first?)."""
+        """(per step: call step_loads?, per step: a point load in its window?)."""
         t = np.arange(n_steps + 1) * self.dt  # the same doubles as k * dt
         active = np.zeros(t.size, dtype=bool)
         point = np.zeros(t.size, dtype=bool)
@@ -1144,21 +1160,23 @@ class CompiledLoads:
         need[1:] |= active[:-1]  # the step after a window: τ_ext back to zero
         return need.tolist(), point.tolist()
 
-    def driver(self, p, check):
-        """The function of k the loop calls before step k's Pinocchio calls (None
-        without loads); ``check(where)`` is called after a Python load ran."""
+    def driver(self, check):
+        """(pre, need): ``pre(k)`` (None if nothing to do) runs before step k's Pinocchio
+        calls — the Python loads, which may call Pinocchio themselves, and the joint
+        Jacobians when the run computes its own — and ``need[k]`` says whether
+        :func:`step_loads` runs after them (None without loads). ``check(where)`` is
+        called after a Python load ran."""
         if not self.loads:
-            return None
+            return None, None
         model, data, q, arm, dt = self.arm.model, self.data, self.q, self.arm, self.dt
-        need, jacobian, python, LF, l = self.need, self.jacobian, self.python, self.LF, self.l
+        need, jacobian, python, LF = self.need, self.jacobian, self.python, self.LF
         joint_jacobians = pin.computeJointJacobians
-        kernel = _entry_point(step_loads)
+        own = self.own_jacobians
 
-        def loads(k):
-            nonlocal kernel
+        def pre(k):
             if not need[k]:
                 return
-            if jacobian[k]:
+            if own and jacobian[k]:
                 joint_jacobians(model, data, q)
             t = k * dt
             for load, kind, (a, b), t0, t1 in python:
@@ -1170,15 +1188,29 @@ class CompiledLoads:
                     LF[a:b] = load.joint_torque(arm, q, t)
             if python:  # user code ran: the kernel must not read a buffer it replaced
                 check(f"a load's joint_torque (t = {t:.4f} s)")
-            kernel(k, p, l)
-            if kernel is step_loads:
-                kernel = _entry_point(step_loads)
 
-        return loads
+        return (pre if python or own else None), need
 
     def close(self) -> None:
         """Forget the buffers' addresses (the run is over)."""
         _LOAD_BUFFERS.pop(self.l, None)
+
+
+def _terms_leave_jacobians(arm, q, v) -> bool:
+    """True when crba + computeCoriolisMatrix + computeGeneralizedGravity at (q, q̇)
+    leave in ``arm.data`` the joint Jacobians and placements ``computeJointJacobians``
+    gives, bit for bit (Pinocchio's Coriolis pass computes both)."""
+    model, data = arm.model, arm.data
+    pin.crba(model, data, q)
+    pin.computeCoriolisMatrix(model, data, q, v)
+    pin.computeGeneralizedGravity(model, data, q)
+    ref = model.createData()
+    pin.computeJointJacobians(model, ref, q)
+    same = np.array_equal(np.asarray(data.J), np.asarray(ref.J))
+    return same and all(
+        np.array_equal(data.oMi[j].homogeneous, ref.oMi[j].homogeneous)
+        for j in range(model.njoints)
+    )
 
 
 def _window(load) -> tuple[float, float]:

@@ -279,14 +279,16 @@ class PointJacobian:
         self.support = support
         self.out = np.zeros((6, arm.nv))
         pin.computeJointJacobians(model, self.data, pin.neutral(model))
+        d = self.data
+        oMi = d.oMi[self.joint]
+        # views of this Data's buffers, which computeJointJacobians rewrites in place
+        # (Pinocchio drops the column axis of J when nv = 1)
+        self._sources = (d.J.reshape(6, self.nv, order="F"), oMi.rotation, oMi.translation)
 
     def sources(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(data.J (6, nv), R, p of the joint's placement): views of this Data's buffers,
-        which ``computeJointJacobians`` rewrites in place."""
-        d = self.data
-        J = d.J.reshape(6, self.nv, order="F")  # Pinocchio drops the column axis when nv = 1
-        oMi = d.oMi[self.joint]
-        return J, oMi.rotation, oMi.translation
+        """(data.J (6, nv), R, p of the joint's placement oMi): views of this Data's
+        buffers, which :meth:`compute` rewrites in place."""
+        return self._sources
 
     def compute(self, q) -> None:
         """The joint Jacobians and placements at q [rad] into this Data (no copy)."""

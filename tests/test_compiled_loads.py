@@ -1,0 +1,210 @@
+"""Loads and force identification in the compiled loop (issue 11).
+
+The Python loop is the reference: the compiled loop sums τ_ext = Σ Jᵀ [F; moment] in
+a kernel from the joint Jacobians Pinocchio's Coriolis pass leaves in ``arm.data``,
+with the kernels the loads' own methods call, so every recorded signal must be
+*equal*. The pieces are held against independent computations: the point Jacobian
+against Pinocchio's frame Jacobian (``RobotArm.point_jacobian``), the least-squares
+force against numpy's LAPACK solver, τ_ext against Jᵀ F and the ramp's closed form.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import fjr_pin as fp
+from fjr_pin import (
+    FlexibleJointPlant,
+    FlexibleJoints,
+    JointPDGravity,
+    JointTorque,
+    LuGre,
+    MotorPD,
+    PointForce,
+    RigidPlant,
+    fast,
+)
+from fjr_pin.loads import PointJacobian
+from observers import FirstOrderFrictionObserver, MomentumObserver
+from observers.collision import least_squares_force_into
+
+QC = np.array([0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.8])  # [rad]
+TRAJ = fp.Sine(center=QC, amplitude=np.full(7, 0.2), frequency=1.0, phase=-np.pi / 2)
+NOISE = {"q": 1e-5, "dq": 1e-3, "theta": 1e-5, "dtheta": 1e-3, "tau_j": 0.01}
+POINT = (0.0, 0.08, 0.05)  # [m], in the link frame
+
+
+class _Spring:
+    """A user's own load type: a joint-space spring toward QC, active in [0.02, 0.06) s."""
+
+    t_start, t_end = 0.02, 0.06
+
+    def check(self, arm):
+        pass
+
+    def joint_torque(self, arm, q, t):
+        if t < self.t_start or t >= self.t_end:
+            return np.zeros(arm.nv)
+        return -20.0 * (np.asarray(q) - QC)
+
+
+LOAD_CASES = {
+    "point-ramp-moment": [
+        PointForce(
+            "panda_link6",
+            (10.0, -15.0, 20.0),
+            POINT,
+            t_start=0.01,
+            t_end=0.06,
+            ramp=0.01,
+            moment=(0.5, -1.0, 0.2),
+        ),
+    ],  # fmt: skip
+    "point-callable": [
+        PointForce(
+            "panda_link7",
+            lambda t: np.array([5.0, 0.0, -8.0 * np.sin(60 * t)]),
+            POINT,
+            t_start=0.02,
+            t_end=0.07,
+        ),
+    ],  # fmt: skip
+    "joint-torques": [
+        JointTorque(2.0, t_start=0.01, t_end=0.04),
+        JointTorque(np.linspace(-1.0, 1.0, 7), t_start=0.03, t_end=0.05),
+        JointTorque(lambda t: np.full(7, np.cos(40 * t)), t_start=0.05, t_end=0.08),
+    ],
+    "mixed-overlapping": [
+        JointTorque(np.linspace(0.5, -0.5, 7), t_start=0.0, t_end=0.05),
+        PointForce(
+            "panda_link4", (0.0, 12.0, 0.0), (0.05, 0.0, 0.0), t_start=0.03, t_end=0.09, ramp=0.005
+        ),
+        _Spring(),
+        PointForce("panda_link6", (-6.0, 3.0, 9.0), POINT, t_start=0.04, t_end=0.08),
+    ],  # fmt: skip
+}
+
+
+def _plant(arm):
+    fr = LuGre(sigma0=1e4, sigma1=30.0, sigma2=0.1, fc=0.5, fs=0.8, vs=0.01)
+    return FlexibleJointPlant(arm, FlexibleJoints(1e4, 0.5, friction=fr))
+
+
+def _run(arm, compiled, loads, sensors=None, t_final=0.1, **kw):
+    obs = [FirstOrderFrictionObserver(1e-3, 200.0, 0.5), MomentumObserver(arm, 1e-3, 50.0)]
+    return fp.simulate(
+        _plant(arm), MotorPD(300.0, 30.0, TRAJ), t_final, q0=QC - 0.2, observers=obs,
+        loads=loads, sensors=sensors, compiled=compiled, **kw,
+    )  # fmt: skip
+
+
+def _assert_equal(a, b):
+    assert list(a.signals) == list(b.signals)
+    for key in a.signals:
+        np.testing.assert_array_equal(a.signals[key], b.signals[key], err_msg=key)
+
+
+@pytest.mark.parametrize("case", sorted(LOAD_CASES))
+def test_compiled_loads_match_the_python_loop_bit_for_bit(panda, case):
+    loads = LOAD_CASES[case]
+    sensors = fp.Sensors(noise=NOISE, seed=3)
+    fast_r, slow = _run(panda, True, loads, sensors), _run(panda, False, loads, sensors)
+    assert fast_r.meta["compiled"] is True and slow.meta["compiled"] is False
+    assert np.abs(fast_r.tau_ext).max() > 0.1  # the loads acted
+    _assert_equal(fast_r, slow)
+
+
+@pytest.mark.parametrize("integrator", ["symplectic", "implicit"])
+def test_compiled_loads_with_the_other_compiled_integrators(panda, integrator):
+    loads = LOAD_CASES["mixed-overlapping"]
+    fast_r = _run(panda, True, loads, t_final=0.09, integrator=integrator)
+    slow = _run(panda, False, loads, t_final=0.09, integrator=integrator)
+    _assert_equal(fast_r, slow)
+
+
+def test_compiled_loads_without_the_coriolis_jacobians(panda, monkeypatch):
+    """Were a Pinocchio build's Coriolis pass to leave other Jacobians in data.J, the run
+    computes its own (computeJointJacobians) and still equals the Python loop."""
+    monkeypatch.setattr(fast, "_terms_leave_jacobians", lambda arm, q, v: False)
+    loads = LOAD_CASES["mixed-overlapping"]
+    _assert_equal(_run(panda, True, loads), _run(panda, False, loads))
+
+
+def test_compiled_tau_ext_is_the_transposed_jacobian_times_the_ramped_force(panda):
+    """τ_ext(t_k) = s(t_k) J(q_k)ᵀ [F; moment] with Pinocchio's own frame Jacobian and
+    the cosine ramp s = (1 − cos(π·min(1, (t − t0)/T, (t1 − t)/T)))/2; a JointTorque
+    adds its torque exactly inside [t0, t1) and nothing outside."""
+    F, M, T = np.array([10.0, -15.0, 20.0]), np.array([0.5, -1.0, 0.2]), 0.01
+    t0, t1 = 0.01, 0.06
+    tq = np.linspace(-1.0, 1.0, 7)
+    loads = [
+        PointForce("panda_link6", F, POINT, t_start=t0, t_end=t1, ramp=T, moment=M),
+        JointTorque(tq, t_start=0.03, t_end=0.05),
+    ]
+    r = _run(panda, True, loads, t_final=0.08)
+    for k, t in enumerate(r.t):
+        s = 0.0
+        if t0 <= t < t1:
+            s = 0.5 - 0.5 * np.cos(np.pi * min(1.0, (t - t0) / T, (t1 - t) / T))
+        J = panda.point_jacobian(r.q[k], "panda_link6", POINT, angular=True)
+        want = s * J.T @ np.r_[F, M] + (tq if 0.03 <= t < 0.05 else 0.0)
+        np.testing.assert_allclose(r.tau_ext[k], want, rtol=1e-12, atol=1e-12, err_msg=f"t={t}")
+
+
+def test_compiled_loads_on_a_one_joint_arm(pendulum):
+    """nv = 1 (Pinocchio hands data.J over without its column axis): equal to the Python
+    loop and to τ = (r × F)·axis from the geometry."""
+    arm = pendulum
+    F, point = np.array([0.0, 0.0, -4.0]), (0.1, 0.0, 0.0)
+    loads = [PointForce(arm.link_names[-1], F, point, t_start=0.0, t_end=0.05)]
+
+    def run(compiled):
+        return fp.simulate(
+            RigidPlant(arm), JointPDGravity(5.0, 0.5, [0.4]), 0.05, q0=[0.3], loads=loads,
+            compiled=compiled,
+        )  # fmt: skip
+
+    fast_r, slow = run(True), run(False)
+    assert fast_r.meta["compiled"] is True
+    _assert_equal(fast_r, slow)
+    J = arm.point_jacobian(fast_r.q[10], arm.link_names[-1], point)
+    np.testing.assert_allclose(fast_r.tau_ext[10], J.T @ F, rtol=1e-12)
+
+
+# ---------------------------------------------------------------------- the pieces
+@pytest.mark.parametrize("name", ["panda", "ur5", "planar_2r", "pendulum_1dof"])
+def test_point_jacobian_equals_pinocchios_frame_jacobian(name):
+    arm = fp.RobotArm.from_name(name)
+    rng = np.random.default_rng(7)
+    for link in arm.link_names:
+        jac = PointJacobian(arm, link, (0.03, -0.02, 0.07))
+        for _ in range(3):
+            q = arm.home() + 0.5 * rng.standard_normal(arm.nv)
+            want = arm.point_jacobian(q, link, (0.03, -0.02, 0.07), angular=True)
+            np.testing.assert_allclose(jac.at(q), want, rtol=0, atol=1e-13, err_msg=link)
+
+
+def test_least_squares_force_against_lapack():
+    """The Jacobi-SVD least squares equals numpy's gelsd (its error within a few
+    rounding errors times cond), on full-rank and rank-2 problems of 3 to 9 joints."""
+    rng = np.random.default_rng(1)
+    for trial in range(300):
+        n = int(rng.integers(3, 10))
+        J = rng.standard_normal((3, n)) * 10.0 ** rng.uniform(-2, 2, size=(3, 1))
+        rank2 = trial % 4 == 0
+        if rank2:
+            J[2] = 0.7 * J[0] - 1.3 * J[1]
+        r = rng.standard_normal(n)
+        F = np.empty(3)
+        cond = least_squares_force_into(J, r, F)
+        want = np.linalg.lstsq(J.T, r, rcond=1e-12)[0]
+        s = np.linalg.svd(J, compute_uv=False)
+        if rank2:
+            assert cond == np.inf
+            scale = np.linalg.norm(want)
+            np.testing.assert_allclose(F, want, rtol=0, atol=1e-9 * scale)
+        else:
+            assert cond == pytest.approx(s[0] / s[-1], rel=1e-10)
+            tol = 50 * np.finfo(float).eps * cond * np.linalg.norm(want)
+            np.testing.assert_allclose(F, want, rtol=0, atol=tol)
