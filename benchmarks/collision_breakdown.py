@@ -9,7 +9,7 @@ the compiled loop (Pinocchio calls + kernel + loads), the detector's
 floor (three calls) are timed alone at the same state. Every number is µs per control
 step of the run (a part run once per run is divided by the steps).
 
-Usage: ``python benchmarks/collision_breakdown.py [--repeat 5] [--json]``; medians.
+Usage: ``python benchmarks/collision_breakdown.py [--repeat 5] [--json] [--cpu]``; medians.
 """
 
 from __future__ import annotations
@@ -24,8 +24,12 @@ import numpy as np
 import pinocchio as pin
 
 import fjr_pin as fp
-from fjr_pin import controllers, fast, simulation
+from fjr_pin import controllers, fast
 from observers import collision as oc
+
+#: The clock of every measurement (``--cpu``: this thread's CPU time, which a busy
+#: shared machine disturbs less than the wall clock).
+CLOCK = time.perf_counter
 
 
 @contextmanager
@@ -33,11 +37,11 @@ def _timed(owner, name, into: list):
     real = getattr(owner, name)
 
     def wrapper(*args, **kwargs):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         try:
             return real(*args, **kwargs)
         finally:
-            into.append(time.perf_counter() - t0)
+            into.append(CLOCK() - t0)
 
     setattr(owner, name, wrapper)
     try:
@@ -53,13 +57,13 @@ def _pinocchio_us(arm, calls: int, n_iter: int = 20000) -> float:
     q = arm.home()
     v = np.full(arm.nv, 0.3)
     crba, cor, grav = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
-    t0 = time.perf_counter()
+    t0 = CLOCK()
     for _ in range(n_iter):
         for d in datas:
             crba(m, d, q)
             cor(m, d, q, v)
             grav(m, d, q)
-    return (time.perf_counter() - t0) / n_iter * 1e6
+    return (CLOCK() - t0) / n_iter * 1e6
 
 
 def one_run() -> dict[str, float]:
@@ -85,7 +89,10 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--cpu", action="store_true", help="time.thread_time instead of the wall clock")
     args = ap.parse_args(argv)
+    global CLOCK
+    CLOCK = time.thread_time if args.cpu else time.perf_counter
     arm = fp.RobotArm.load("panda")
     one_run()  # warm: compiles or loads the kernels
     rows = []
