@@ -1107,13 +1107,14 @@ class CompiledLoads:
         self.q = x[0:n]
         tau_ext[:] = 0.0
         self.own_jacobians = False
-        if any(isinstance(load, PointForce) for load in self.loads):
+        if any(type(load) is PointForce for load in self.loads):
             self.own_jacobians = not _terms_leave_jacobians(arm, x[0:n], x[n : 2 * n])
         self.data = arm.model.createData() if self.own_jacobians else arm.data
-        parts, self.python = [], []
+        parts, self.python, self.joints = [], [], []
         size = 0
         for load in self.loads:
             kind, par, joint = _load_parameters(load, arm)
+            self.joints.append(joint)
             if kind in (LOAD_POINT_WRENCH, LOAD_TORQUE):
                 slot = (size, size + (6 if kind == LOAD_POINT_WRENCH else n))
                 self.python.append((load, kind, slot, *_window(load)))
@@ -1154,7 +1155,7 @@ class CompiledLoads:
             t0, t1 = _window(load)
             inside = (t >= t0) & (t < t1)
             active |= inside
-            if isinstance(load, PointForce):
+            if type(load) is PointForce:
                 point |= inside
         need = active.copy()
         need[1:] |= active[:-1]  # the step after a window: τ_ext back to zero
@@ -1187,9 +1188,30 @@ class CompiledLoads:
                 else:
                     LF[a:b] = load.joint_torque(arm, q, t)
             if python:  # user code ran: the kernel must not read a buffer it replaced
-                check(f"a load's joint_torque (t = {t:.4f} s)")
+                where = f"a load's joint_torque (t = {t:.4f} s)"
+                check(where)
+                self.check_sources(where)
 
         return (pre if python or own else None), need
+
+    def check_sources(self, where: str) -> None:
+        """Refuse to go on if data.J or a placement the kernel reads moved."""
+        n, L = self.arm.nv, self.L
+        now = [int(self.data.J.ctypes.data)]
+        want = [int(L[L_J])]
+        for j, joint in enumerate(self.joints):
+            b = L_HEAD + LOAD_STRIDE * j
+            if joint is not None:
+                oMi = self.data.oMi[joint]
+                now += [int(oMi.rotation.ctypes.data), int(oMi.translation.ctypes.data)]
+                want += [int(L[b + 2]), int(L[b + 3])]
+        if now != want or self.data.J.size != 6 * n:
+            raise RuntimeError(
+                f"compiled loop: the joint Jacobians or placements of the loads' Data were "
+                f"reallocated during the run (by {where}), so the loads' kernel would read "
+                "freed memory. A load must not assign arm.data.J/oMi; simulate(..., "
+                "compiled=False) runs such code."
+            )
 
     def close(self) -> None:
         """Forget the buffers' addresses (the run is over)."""
@@ -1222,7 +1244,8 @@ def _window(load) -> tuple[float, float]:
 def _load_parameters(load, arm):
     """(kind, parameters in LF, the joint whose placement it reads or None)."""
     n = arm.nv
-    if isinstance(load, PointForce):
+    # the exact types: a subclass may override joint_torque (then Python evaluates it)
+    if type(load) is PointForce:
         jac = point_jacobian(arm, load.link, load.point)
         tail = np.concatenate([jac.point, jac.support])
         if load.constant:
@@ -1231,7 +1254,7 @@ def _load_parameters(load, arm):
             par = np.concatenate([head, np.asarray(load.force, float).ravel(), np.ravel(moment)])
             return LOAD_POINT, np.concatenate([par, tail]).astype(float), jac.joint
         return LOAD_POINT_WRENCH, np.concatenate([np.zeros(6), tail]), jac.joint
-    if isinstance(load, JointTorque) and not callable(load.torque):
+    if type(load) is JointTorque and not callable(load.torque):
         tq = np.broadcast_to(np.asarray(load.torque, dtype=float), (n,))
         return LOAD_JOINT, np.concatenate([[load.t_start, load.t_end], tq]), None
     return LOAD_TORQUE, np.zeros(n), None

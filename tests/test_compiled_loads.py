@@ -208,3 +208,23 @@ def test_least_squares_force_against_lapack():
             assert cond == pytest.approx(s[0] / s[-1], rel=1e-10)
             tol = 50 * np.finfo(float).eps * cond * np.linalg.norm(want)
             np.testing.assert_allclose(F, want, rtol=0, atol=tol)
+
+
+def test_a_load_that_reallocates_the_jacobians_is_stopped(panda):
+    """The point loads' kernel reads arm.data.J by address: a Python load that replaces
+    it stops the run, naming the cause, instead of letting the kernel read freed memory."""
+
+    class Reallocating(JointTorque):
+        def joint_torque(self, arm, q, t):
+            n = arm.nv  # resizing makes Eigen reallocate
+            arm.data.J = np.zeros((6, n + 3))
+            arm.data.J = np.zeros((6, n))
+            return super().joint_torque(arm, q, t)
+
+    loads = [PointForce("panda_link6", (1.0, 2.0, 3.0), POINT), Reallocating(np.zeros(7), 0.005)]
+    try:
+        with pytest.raises(RuntimeError, match=r"Jacobians .* reallocated .*t = 0.0050"):
+            _run(panda, True, loads, t_final=0.02)
+        assert not fast._LOAD_BUFFERS  # nothing left registered
+    finally:
+        panda.data = panda.model.createData()
