@@ -5,8 +5,9 @@ friction observer, momentum observer + CollisionDetector, MotorPD) is timed as
 ``benchmarks/step_cost.py`` does (``collision_step_us``), and its parts are timed by
 wrapping them: the controller's reference table (g(q_d) per step), the noise draw,
 the compiled loop (Pinocchio calls + kernel + loads), the detector's
-``compiled_finish`` (F̂ after the run). The six Pinocchio calls of a step and the
-floor (three calls) are timed alone at the same state. Every number is µs per control
+``compiled_finish`` (F̂ after the run); in a second run the step kernel's and the
+loads kernel's calls (``step_kernel``, ``loads_kernel``). The six Pinocchio calls of
+a step and the floor (three calls) are timed alone at the same state. Every number is µs per control
 step of the run (a part run once per run is divided by the steps).
 
 Usage: ``python benchmarks/collision_breakdown.py [--repeat 5] [--json] [--cpu]``; medians.
@@ -85,6 +86,46 @@ def one_run() -> dict[str, float]:
     return {k: v[-1] / steps * 1e6 if v else 0.0 for k, v in parts.items()}
 
 
+def kernel_split() -> dict[str, float]:
+    """[µs per step] of the step kernel's and the loads kernel's calls in one contact
+    run (their compiled entry points wrapped; the wrapper's own cost subtracted)."""
+    from sims import collision
+
+    spent = {}
+    real = fast._entry_point
+
+    def entry_point(kernel):
+        fn = real(kernel)
+        name = "loads_kernel" if kernel is fast.step_loads else "step_kernel"
+        spent[name] = [0.0, 0]
+
+        def timed(*args):
+            t0 = CLOCK()
+            status = fn(*args)
+            spent[name][0] += CLOCK() - t0
+            spent[name][1] += 1
+            return status
+
+        return timed
+
+    def noop(*args):
+        return 0
+
+    n_iter, t0 = 20000, CLOCK()
+    for _ in range(n_iter):
+        t1 = CLOCK()
+        noop(1, 2)
+        _ = CLOCK() - t1
+    overhead = (CLOCK() - t0) / n_iter
+    fast._entry_point = entry_point
+    try:
+        out = collision.run()
+    finally:
+        fast._entry_point = real
+    steps = len(out.results["contact"].t) - 1
+    return {k: (v[0] - v[1] * overhead) / steps * 1e6 for k, v in spent.items()}
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -102,6 +143,7 @@ def main(argv=None) -> dict:
         r["six_calls"] = _pinocchio_us(arm, 6)
         r["loop_minus_six"] = r["loop"] - r["six_calls"]
         r["rest"] = r["simulate"] - r["loop"] - r["reference"] - r["noise"] - r["finish"]
+        r.update(kernel_split())  # the last contact run's (the calibration's are replaced)
         rows.append(r)
     med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
     med["ratio_to_floor"] = med["simulate"] / med["floor"]
