@@ -92,7 +92,9 @@ def kernel_split() -> dict[str, float]:
     from sims import collision
 
     spent = {}
-    real = fast._entry_point
+    real = getattr(fast, "_entry_point", None)
+    if real is None:  # an older fjr-pin without it
+        return {}
 
     def entry_point(kernel):
         fn = real(kernel)
