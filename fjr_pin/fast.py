@@ -679,8 +679,9 @@ class CompiledRun:
         self.base = layout.col_z
         col, self.out_cols = layout.width, []
         for o in obs_specs:
-            self.out_cols.append((col, col + output_width(o.outputs, self.n)))
-            col += output_width(o.outputs, self.n)
+            width = output_width(o.outputs, self.n)
+            self.out_cols.append((col, col + width))
+            col += width
         self.I = self._int_table(spec, ref, implicit)
         self.F = self._float_buffer(spec, size, ctl_spec, ref)
         self.V = self.F[slice(*self.blocks["V"])].reshape(N_VECTORS, self.n)
