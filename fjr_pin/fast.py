@@ -985,14 +985,16 @@ def _entry_point(kernel):
 
 
 # --------------------------------------------------------------------------- loads
-# τ_ext of the built-in loads (fjr_pin.loads) in the compiled loop: per step where a
-# load is in its window, the driver makes one Pinocchio call (computeJointJacobians at
-# the true q, into a Data of the run) and one call of step_loads, which sums
-# τ_ext = Σ Jᵀ [F; moment] (PointForce) + τ (JointTorque) in the loads' order with the
-# kernels the loads' own methods call (fjr_pin.step: window_scale, point_jacobian_into,
-# wrench_torque_into), so both loops give the same bits. A load with a Python callable
-# (a force of t, a torque of t, a user's own load type) is evaluated in Python on its
-# steps, as the Python loop does, and its value read from the buffer.
+# τ_ext of the built-in loads (fjr_pin.loads) in the compiled loop: on the steps where
+# a load is in its window (and the step after), the driver calls step_loads after the
+# step's Pinocchio calls; it sums τ_ext = Σ Jᵀ [F; moment] (PointForce) + τ
+# (JointTorque) in the loads' order, with the point Jacobian built from the joint
+# Jacobians and placements the Coriolis pass left in arm.data at the true state (no
+# Pinocchio call of its own, see CompiledLoads), by the kernels the loads' own methods
+# call (fjr_pin.step: window_scale, point_jacobian_into, wrench_torque_into), so both
+# loops give the same bits. A load with a Python callable (a force of t, a torque of
+# t, a user's own load type or a subclass) is evaluated in Python on its steps, before
+# the Pinocchio calls as the Python loop does, and its value read from the buffer.
 #: Load kinds: a constant PointForce; a PointForce whose wrench Python evaluates; a
 #: constant JointTorque; any other load, its joint_torque evaluated in Python.
 LOAD_POINT, LOAD_POINT_WRENCH, LOAD_JOINT, LOAD_TORQUE = range(4)
