@@ -137,8 +137,10 @@ def least_squares_force_into(J, r, F):
     One-sided Jacobi SVD (Hestenes) of A = Jᵀ: plane rotations V make the three
     columns of A V orthogonal, A V = [σ_1 u_1, σ_2 u_2, σ_3 u_3], and then
     F = Σ_i v_i (a_iᵀ r)/σ_i² over the nonzero σ_i. Accurate to rounding for any
-    condition number, no LAPACK call and no allocation: ~0.3 µs against ~10 µs for
-    numpy's gelsd + svd on a 7×3 problem.
+    condition number, no LAPACK call: ~0.6 µs a 7×3 problem against ~3.4 µs for LAPACK's
+    gesdd through numba (``np.linalg.svd`` in nopython mode, same F̂ to 2e-14) and ~10 µs
+    for numpy's gelsd + svd from Python. Written here because it runs once per detected
+    sample (hundreds per run); tests/test_compiled_loads.py checks it against LAPACK.
     """
     n = J.shape[1]
     A = np.empty((n, 3))
