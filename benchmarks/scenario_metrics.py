@@ -22,11 +22,12 @@ Usage::
     python benchmarks/scenario_metrics.py diff before.json after.json  # two recordings
 
 Run with ``FJR_PIN_CACHE_DIR`` set to a private folder when others share the machine.
-``scenario_metrics_ca9e700.json`` is the recording of commit ca9e700, the start of the
-fourth session's refactor (functions split under 80 lines, the collision setting
-compiled): that code must give the same bits. It replaces the recording of 8bdbafd,
-which issue 14's arm-derived defaults (e.g. the collision scenario's contact force)
-had already left behind on purpose.
+``scenario_metrics_eb7ac07.json`` is the recording of commit eb7ac07: after issue 11's compiled
+loads and F̂ (which changed the collision scenario's contact run at rounding level,
+~1e-15 relative: the point Jacobian now comes from the joint Jacobians and F̂ from a
+Jacobi SVD), before the fourth session's plant/kernel refactors, which must give the
+same bits. Earlier recordings: ca9e700 (identical to this one but for those 29
+rounding-level collision values), 8bdbafd (before issue 14's arm-derived defaults).
 """
 
 from __future__ import annotations
