@@ -105,7 +105,14 @@ from .friction import (
     friction_solve_joint,
     lugre_denominator,
 )
-from .plant import StepOutput, joint_torque_into, step_work_shape, symmetric_matvec_into
+from .plant import (
+    StepOutput,
+    back_substitute_into,
+    forward_substitute_into,
+    joint_torque_into,
+    step_work_shape,
+    symmetric_matvec_into,
+)
 
 __all__ = [
     "implicit_buffer_size",
@@ -145,17 +152,8 @@ def lu_factor_into(A):
 @njit(cache=True)
 def lu_solve_into(A, b, x):
     """Solve with the factor of :func:`lu_factor_into`: x = A⁻¹ b (x may not alias b)."""
-    n = b.shape[0]
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= A[i, k] * x[k]
-        x[i] = s
-    for i in range(n - 1, -1, -1):
-        s = x[i]
-        for k in range(i + 1, n):
-            s -= A[i, k] * x[k]
-        x[i] = s * A[i, i]
+    forward_substitute_into(A, b, x, True)
+    back_substitute_into(A, x)
 
 
 @njit(cache=True)

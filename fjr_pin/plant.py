@@ -69,13 +69,20 @@ def flexible_state_layout(n):
     return 0, n, 2 * n, 3 * n, 4 * n
 
 
+@register_jitable
+def spring_damper_torque(k, d, q, v, th, w):
+    """k(θ − q) + d(θ̇ − q̇) [N·m]: one joint's τ_j of eq. (21) for stiffness k [N·m/rad],
+    damping d [N·m·s/rad], link q, q̇ and motor θ, θ̇ [rad, rad/s]."""
+    return k * (th - q) + d * (w - v)
+
+
 @njit(cache=True)
 def joint_torque_into(x, K, D, tau_j):
     """τ_j = K(θ − q) + D(θ̇ − q̇) [N·m] from x = [q, q̇, θ, θ̇, ...], what a JTS measures."""
     n = K.shape[0]
     a_q, a_v, a_th, a_w, _ = flexible_state_layout(n)
     for i in range(n):
-        tau_j[i] = K[i] * (x[a_th + i] - x[a_q + i]) + D[i] * (x[a_w + i] - x[a_v + i])
+        tau_j[i] = spring_damper_torque(K[i], D[i], x[a_q + i], x[a_v + i], x[a_th + i], x[a_w + i])
 
 
 @njit(cache=True)
@@ -124,16 +131,31 @@ def spd_solve_into(A, shift, b, x, L):
             for k in range(j):
                 s -= L[i, k] * L[j, k]
             L[i, j] = s * inv
-    for i in range(n):
+    forward_substitute_into(L, b, x, False)
+    back_substitute_into(L.T, x)
+
+
+@njit(cache=True)
+def forward_substitute_into(L, b, x, unit_diagonal):
+    """x = L⁻¹ b for the lower triangle of L, whose diagonal holds 1/L_ii (or, with
+    ``unit_diagonal``, L_ii = 1 and the diagonal is not read); x may not alias b."""
+    for i in range(b.shape[0]):
         s = b[i]
         for k in range(i):
             s -= L[i, k] * x[k]
-        x[i] = s * L[i, i]
+        x[i] = s if unit_diagonal else s * L[i, i]
+
+
+@njit(cache=True)
+def back_substitute_into(U, x):
+    """x ← U⁻¹ x in place for the upper triangle of U, whose diagonal holds 1/U_ii
+    (a Cholesky factor passes L.T: U_ik = L_ki)."""
+    n = x.shape[0]
     for i in range(n - 1, -1, -1):
         s = x[i]
         for k in range(i + 1, n):
-            s -= L[k, i] * x[k]
-        x[i] = s * L[i, i]
+            s -= U[i, k] * x[k]
+        x[i] = s * U[i, i]
 
 
 @njit(cache=True)
@@ -293,9 +315,10 @@ def flexible_step_into(
     n = K.shape[0]
     F0, F1, rhs, mv, zero = work[0, :n], work[1, :n], work[2, :n], work[3, :n], work[4, :n]
     L = work[6 : 6 + n, :n]
+    a_q, a_v, a_th, a_w, a_z = flexible_state_layout(n)
     for i in range(n):
         zero[i] = 0.0
-        q, v, th, w = x[i], x[n + i], x[2 * n + i], x[3 * n + i]
+        q, v, th, w = x[a_q + i], x[a_v + i], x[a_th + i], x[a_w + i]
         spring = K[i] * (th - q)
         # Motor: (B + hD) θ̇⁺ = B θ̇ + h(τ_m − K(θ − q) + D q̇) − h F(θ̇⁺), friction implicit
         m = B[i] + h * D[i]
@@ -304,24 +327,23 @@ def flexible_step_into(
             w_new = (r - h * F0[i]) / (m + h * F1[i])
             F = F0[i] + F1[i] * w_new
         else:
-            z = x[4 * n + i] if x.shape[0] > 4 * n else 0.0  # no state without friction
-            w_new, F = friction_solve_joint(fkind, ftable, i, m, r, w, z, h)
-        x_new[3 * n + i] = w_new
+            zi = x[a_z + i] if x.shape[0] > a_z else 0.0  # no state without friction
+            w_new, F = friction_solve_joint(fkind, ftable, i, m, r, w, zi, h)
+        x_new[a_w + i] = w_new
         tau_f[i] = -F
-        rhs[i] = h * (spring + D[i] * (w_new - v) - g[i] + tau_ext[i])
+        rhs[i] = h * (spring_damper_torque(K[i], D[i], q, v, th, w_new) - g[i] + tau_ext[i])
     # Link: M q̇⁺ = M q̇ + h(τ_j⁺ − C q̇ − g + τ_ext)
-    _momentum_minus_coriolis_into(M, C, x[n : 2 * n], h, mv)
+    _momentum_minus_coriolis_into(M, C, x[a_v : a_v + n], h, mv)
     for i in range(n):
         rhs[i] += mv[i]
     joint_torque_into(x, K, D, tau_j)
-    spd_solve_into(M, zero, rhs, x_new[n : 2 * n], L)
+    spd_solve_into(M, zero, rhs, x_new[a_v : a_v + n], L)
     for i in range(n):
-        x_new[i] = x[i] + h * x_new[n + i]
-        x_new[2 * n + i] = x[2 * n + i] + h * x_new[3 * n + i]
+        x_new[a_q + i] = x[a_q + i] + h * x_new[a_v + i]
+        x_new[a_th + i] = x[a_th + i] + h * x_new[a_w + i]
     if fkind != FRICTION_CUSTOM:
-        friction_advance_into(
-            fkind, ftable, x_new[3 * n : 4 * n], x[3 * n : 4 * n], x[4 * n :], h, x_new[4 * n :]
-        )
+        w, z = x[a_w : a_w + n], x[a_z:]
+        friction_advance_into(fkind, ftable, x_new[a_w : a_w + n], w, z, h, x_new[a_z:])
 
 
 @njit(cache=True)
@@ -339,9 +361,8 @@ def rigid_step_into(x, tau, tau_ext, M, C, g, fkind, ftable, h, x_new, tau_f, wo
     F0, F1, rhs, mv, F = work[0, :n], work[1, :n], work[2, :n], work[3, :n], work[4, :n]
     shift = work[5, :n]
     L = work[6 : 6 + n, :n]
-    v = x[n : 2 * n]
-    z = x[2 * n :]
-    v_new = x_new[n : 2 * n]
+    a_q, a_v, a_z = rigid_state_layout(n)
+    v, z, v_new = x[a_v : a_v + n], x[a_z:], x_new[a_v : a_v + n]
     _momentum_minus_coriolis_into(M, C, v, h, mv)
     for i in range(n):
         rhs[i] = mv[i] + h * (tau[i] + tau_ext[i] - g[i])
@@ -371,10 +392,10 @@ def rigid_step_into(x, tau, tau_ext, M, C, g, fkind, ftable, h, x_new, tau_f, wo
         for i in range(n):
             F[i] = F0[i] + F1[i] * v_new[i]
     for i in range(n):
-        x_new[i] = x[i] + h * v_new[i]
+        x_new[a_q + i] = x[a_q + i] + h * v_new[i]
         tau_f[i] = -F[i]
     if fkind != FRICTION_CUSTOM:
-        friction_advance_into(fkind, ftable, v_new, v, z, h, x_new[2 * n :])
+        friction_advance_into(fkind, ftable, v_new, v, z, h, x_new[a_z:])
 
 
 def _layout(keys, offsets, n, nz) -> dict[str, slice]:
@@ -665,14 +686,15 @@ class RigidPlant(Plant):
         pin.computeABADerivatives(m, d, q, v, tau + tau_ext - F)
         Minv = np.triu(d.Minv) + np.triu(d.Minv, 1).T
         dF_dv, dF_dz, dzd_dv, dzd_dz = self._friction_partials(v, z)
+        iq, iv, iz = (self.layout[k] for k in ("q", "dq", "z"))
         J = np.zeros((self.nx, self.nx))
-        J[:n, n : 2 * n] = np.eye(n)
-        J[n : 2 * n, :n] = d.ddq_dq
-        J[n : 2 * n, n : 2 * n] = d.ddq_dv - Minv * dF_dv[None, :]
+        J[iq, iv] = np.eye(n)
+        J[iv, iq] = d.ddq_dq
+        J[iv, iv] = d.ddq_dv - Minv * dF_dv[None, :]
         if nz:
-            J[n : 2 * n, 2 * n :] = -Minv * dF_dz[None, :]
-            J[2 * n :, n : 2 * n] = np.diag(dzd_dv)
-            J[2 * n :, 2 * n :] = np.diag(dzd_dz)
+            J[iv, iz] = -Minv * dF_dz[None, :]
+            J[iz, iv] = np.diag(dzd_dv)
+            J[iz, iz] = np.diag(dzd_dz)
         return J
 
     def energy(self, x) -> dict[str, float]:
@@ -831,8 +853,7 @@ class FlexibleJointPlant(Plant):
         pin.computeABADerivatives(m, d, q, v, tau_j + tau_ext)
         Minv = np.triu(d.Minv) + np.triu(d.Minv, 1).T
         dF_dv, dF_dz, dzd_dv, dzd_dz = self._friction_partials(w, z)
-        iq, iv, it, iw = (slice(k * n, (k + 1) * n) for k in range(4))
-        iz = slice(4 * n, 4 * n + nz)
+        iq, iv, it, iw, iz = (self.layout[k] for k in ("q", "dq", "theta", "dtheta", "z"))
         J = np.zeros((self.nx, self.nx))
         J[iq, iv] = np.eye(n)
         J[iv, iq] = d.ddq_dq - Minv * K[None, :]
