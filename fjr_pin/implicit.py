@@ -108,13 +108,16 @@ from .friction import (
 from .plant import (
     StepOutput,
     back_substitute_into,
+    flexible_state_layout,
     forward_substitute_into,
     joint_torque_into,
+    spring_damper_torque,
     step_work_shape,
     symmetric_matvec_into,
 )
 
 __all__ = [
+    "implicit_buffer_layout",
     "implicit_buffer_size",
     "implicit_flexible_step_into",
     "implicit_step",
@@ -127,9 +130,25 @@ SET_VALUED_TOL, SET_VALUED_MAX_ITERATIONS = 1e-13, 100
 
 
 @register_jitable
+def implicit_buffer_layout(n):
+    """Offsets in the buffer of :func:`implicit_flexible_step_into`: (M_prev, C_prev,
+    g_prev, Mt, A, vectors, end). buf[0] is the history flag; M_{n−1}, C_{n−1}, M̃, A
+    are n × n, g_{n−1} n long, and the nine n-vectors rhs, a, beta, c, mv, fa, fb, gt,
+    ubar follow one another from ``vectors``."""
+    nn = n * n
+    o_M = 1
+    o_C = o_M + nn
+    o_g = o_C + nn
+    o_Mt = o_g + n
+    o_A = o_Mt + nn
+    o_vec = o_A + nn
+    return o_M, o_C, o_g, o_Mt, o_A, o_vec, o_vec + 9 * n
+
+
+@register_jitable
 def implicit_buffer_size(n: int) -> int:
     """Length of the history + scratch buffer of :func:`implicit_flexible_step_into`."""
-    return 1 + 4 * n * n + 10 * n
+    return implicit_buffer_layout(n)[6]
 
 
 @njit(cache=True)
@@ -157,6 +176,128 @@ def lu_solve_into(A, b, x):
 
 
 @njit(cache=True)
+def _extrapolate_slow_part_into(M, C, g, h, have, M_prev, C_prev, g_prev, Mt, A, gt):
+    """M̃, C̃, g̃ at t_n + h/2 from t_{n−1}, t_n (history ← t_n's); A = (h/2) C̃."""
+    n = g.shape[0]
+    for i in range(n):
+        gi = g[i]
+        gt[i] = gi + 0.5 * (gi - g_prev[i]) if have else gi
+        g_prev[i] = gi
+        for j in range(n):
+            cij = C[i, j]
+            ct = cij + 0.5 * (cij - C_prev[i, j]) if have else cij
+            C_prev[i, j] = cij
+            A[i, j] = 0.5 * h * ct
+        for j in range(i, n):
+            m = M[i, j]
+            Mt[i, j] = m + 0.5 * (m - M_prev[i, j]) if have else m
+            M_prev[i, j] = m
+
+
+@njit(cache=True)
+def _link_system_into(Mt, A, v, mv, tmp):
+    """mv = M̃ v − (h/2) C̃ v (the link equation's explicit part); A = (h/2) C̃ becomes A + M̃."""
+    n = v.shape[0]
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s -= A[i, j] * v[j]
+        mv[i] = s
+        for j in range(n):
+            A[i, j] += Mt[min(i, j), max(i, j)]
+    symmetric_matvec_into(Mt, v, tmp)
+    for i in range(n):
+        mv[i] += tmp[i]
+
+
+@njit(cache=True)
+def _set_valued_solve_into(
+    x, tau_m, tau_ext, K, B, D, fkind, ftable, h, A, mv, gt, c, rhs, s_old, s_new, u_new, tau_f,
+    ubar,
+):  # fmt: skip
+    """q̇⁺, θ̇⁺ with set-valued motor friction: per-joint stick/slip, coupled by a fixed point."""
+    n = K.shape[0]
+    a_q, a_v, a_th, a_w, _ = flexible_state_layout(n)
+    for i in range(n):
+        c[i] = 0.25 * h * K[i] + 0.5 * D[i]
+        A[i, i] += h * c[i]
+        s_new[i] = x[a_v + i]
+    lu_factor_into(A)
+    converged = False
+    # each pass solves the motors for the current q̇⁺; the last one (after convergence or
+    # the cap) keeps their θ̇⁺ and friction, the others give the link system's rhs
+    for it in range(SET_VALUED_MAX_ITERATIONS + 1):
+        for i in range(n):
+            w = x[a_w + i]
+            jt = spring_damper_torque(K[i], c[i], x[a_q + i], x[a_v + i], x[a_th + i], w)
+            r = B[i] * w + h * (tau_m[i] - jt + c[i] * s_new[i])
+            ui, Fi = friction_solve_joint(fkind, ftable, i, B[i] + h * c[i], r, w, 0.0, h)
+            rhs[i] = mv[i] + h * (jt + c[i] * ui - gt[i] + tau_ext[i])
+            s_old[i] = s_new[i]
+            u_new[i] = ui
+            tau_f[i] = -Fi
+            ubar[i] = ui
+        if converged or it == SET_VALUED_MAX_ITERATIONS:
+            return
+        lu_solve_into(A, rhs, s_new)
+        change, smax = 0.0, 0.0
+        for i in range(n):
+            change = max(change, abs(s_new[i] - s_old[i]))
+            smax = max(smax, abs(s_new[i]))
+        converged = change <= SET_VALUED_TOL * (1.0 + smax)
+
+
+@njit(cache=True)
+def _step_friction_into(fkind, ftable, work, w, z, h, fa, fb):
+    """F̄ = fa + fb·θ̇⁺: the motor friction over the step, affine in the end velocity."""
+    n = w.shape[0]
+    if fkind == FRICTION_CUSTOM:
+        for i in range(n):
+            fa[i] = work[0, i]
+            fb[i] = work[1, i]
+    elif fkind == FRICTION_NONE:
+        for i in range(n):
+            fa[i] = 0.0
+            fb[i] = 0.0
+    else:
+        friction_linearize_into(fkind, ftable, w, z, h, fa, fb)  # F0, F1 at w
+    for i in range(n):
+        f0, f1 = fa[i], fb[i]
+        fa[i] = f0 + 0.5 * f1 * w[i]  # F0 + F1 ū
+        fb[i] = 0.5 * f1
+        if fkind == FRICTION_LUGRE:  # − ½σ0 (z⁺ − z), z⁺ = (z + h ū)/d
+            s0 = ftable[0, i]
+            d = lugre_denominator(w[i], h, s0, ftable[3, i], ftable[4, i], ftable[5, i])
+            fa[i] -= 0.5 * s0 * ((z[i] + 0.5 * h * w[i]) / d - z[i])
+            fb[i] -= 0.25 * s0 * h / d
+
+
+@njit(cache=True)
+def _eliminate_motor_into(x, v, w, tau_m, tau_ext, K, B, D, h, A, mv, gt, fa, fb, a, beta, rhs):
+    """θ̇⁺ = a + β q̇⁺ per joint from the motor equation, put into the link system A q̇⁺ = rhs."""
+    n = K.shape[0]
+    a_q, _, a_th, _, _ = flexible_state_layout(n)
+    for i in range(n):
+        ci = 0.25 * h * K[i] + 0.5 * D[i]
+        jt = spring_damper_torque(K[i], ci, x[a_q + i], v[i], x[a_th + i], w[i])
+        mu = B[i] + h * ci + h * fb[i]
+        a[i] = (B[i] * w[i] + h * (tau_m[i] - jt - fa[i])) / mu
+        beta[i] = h * ci / mu
+        A[i, i] += h * ci * (B[i] + h * fb[i]) / mu
+        rhs[i] = mv[i] + h * (jt + ci * a[i] - gt[i] + tau_ext[i])
+
+
+@njit(cache=True)
+def _motor_velocity_into(w, s_new, a, beta, fa, fb, u_new, tau_f, ubar):
+    """θ̇⁺ = a + β q̇⁺, the friction −F̄ over the step and the mean velocity ū = (θ̇ + θ̇⁺)/2."""
+    for i in range(w.shape[0]):
+        ui = a[i] + beta[i] * s_new[i]
+        u_new[i] = ui
+        tau_f[i] = -(fa[i] + fb[i] * ui)
+        ubar[i] = 0.5 * (w[i] + ui)
+
+
+@njit(cache=True)
 def implicit_flexible_step_into(
     x, tau_m, tau_ext, M, C, g, K, B, D, fkind, ftable, h, x_new, tau_f, tau_j, work, buf
 ):
@@ -171,126 +312,42 @@ def implicit_flexible_step_into(
     step, which this step replaces with its own.
     """
     n = K.shape[0]
-    o = 1
-    M_prev = buf[o : o + n * n].reshape((n, n))
-    o += n * n
-    C_prev = buf[o : o + n * n].reshape((n, n))
-    o += n * n
-    g_prev = buf[o : o + n]
-    o += n
-    Mt = buf[o : o + n * n].reshape((n, n))
-    o += n * n
-    A = buf[o : o + n * n].reshape((n, n))
-    o += n * n
+    o_M, o_C, o_g, o_Mt, o_A, o, _ = implicit_buffer_layout(n)
+    M_prev = buf[o_M : o_M + n * n].reshape((n, n))
+    C_prev = buf[o_C : o_C + n * n].reshape((n, n))
+    Mt = buf[o_Mt : o_Mt + n * n].reshape((n, n))
+    A = buf[o_A : o_A + n * n].reshape((n, n))
+    g_prev = buf[o_g : o_g + n]
     rhs, a, beta = buf[o : o + n], buf[o + n : o + 2 * n], buf[o + 2 * n : o + 3 * n]
-    o += 3 * n
     c, mv, fa, fb = (
-        buf[o : o + n], buf[o + n : o + 2 * n], buf[o + 2 * n : o + 3 * n],
-        buf[o + 3 * n : o + 4 * n],
+        buf[o + 3 * n : o + 4 * n], buf[o + 4 * n : o + 5 * n], buf[o + 5 * n : o + 6 * n],
+        buf[o + 6 * n : o + 7 * n],
     )  # fmt: skip
-    o += 4 * n
-    gt, ubar = buf[o : o + n], buf[o + n : o + 2 * n]
-    have = buf[0] != 0.0
-    v = x[n : 2 * n]
-    w = x[3 * n : 4 * n]
-    z = x[4 * n :]
+    gt, ubar = buf[o + 7 * n : o + 8 * n], buf[o + 8 * n : o + 9 * n]
+    a_q, a_v, a_th, a_w, a_z = flexible_state_layout(n)
+    v, w, z = x[a_v : a_v + n], x[a_w : a_w + n], x[a_z:]
+    s_new, u_new = x_new[a_v : a_v + n], x_new[a_w : a_w + n]
     # the slow part at t_n + h/2, extrapolated from t_{n-1} and t_n; A = M̃ + (h/2) C̃
-    for i in range(n):
-        gi = g[i]
-        gt[i] = gi + 0.5 * (gi - g_prev[i]) if have else gi
-        g_prev[i] = gi
-        for j in range(n):
-            cij = C[i, j]
-            ct = cij + 0.5 * (cij - C_prev[i, j]) if have else cij
-            C_prev[i, j] = cij
-            A[i, j] = 0.5 * h * ct
-        for j in range(i, n):
-            m = M[i, j]
-            Mt[i, j] = m + 0.5 * (m - M_prev[i, j]) if have else m
-            M_prev[i, j] = m
+    _extrapolate_slow_part_into(M, C, g, h, buf[0] != 0.0, M_prev, C_prev, g_prev, Mt, A, gt)
     buf[0] = 1.0
-    for i in range(n):  # rhs base: M̃ v − (h/2) C̃ v, then A += M̃
-        s = 0.0
-        for j in range(n):
-            s -= A[i, j] * v[j]
-        mv[i] = s
-        for j in range(n):
-            A[i, j] += Mt[min(i, j), max(i, j)]
-    symmetric_matvec_into(Mt, v, rhs)
-    for i in range(n):
-        mv[i] += rhs[i]
+    _link_system_into(Mt, A, v, mv, rhs)
     joint_torque_into(x, K, D, tau_j)
-    s_new = x_new[n : 2 * n]
-    u_new = x_new[3 * n : 4 * n]
     if fkind != FRICTION_CUSTOM and friction_is_set_valued(fkind, ftable):
-        # set-valued motor friction: per-joint stick/slip, coupling by fixed point
-        for i in range(n):
-            c[i] = 0.25 * h * K[i] + 0.5 * D[i]
-            A[i, i] += h * c[i]
-            s_new[i] = v[i]
-        lu_factor_into(A)
-        for _it in range(SET_VALUED_MAX_ITERATIONS):
-            for i in range(n):
-                jt = K[i] * (x[2 * n + i] - x[i]) + c[i] * (w[i] - v[i])
-                r = B[i] * w[i] + h * (tau_m[i] - jt + c[i] * s_new[i])
-                ui, _ = friction_solve_joint(fkind, ftable, i, B[i] + h * c[i], r, w[i], 0.0, h)
-                rhs[i] = mv[i] + h * (jt + c[i] * ui - gt[i] + tau_ext[i])
-                a[i] = s_new[i]
-            lu_solve_into(A, rhs, s_new)
-            change, smax = 0.0, 0.0
-            for i in range(n):
-                change = max(change, abs(s_new[i] - a[i]))
-                smax = max(smax, abs(s_new[i]))
-            if change <= SET_VALUED_TOL * (1.0 + smax):
-                break
-        for i in range(n):
-            jt = K[i] * (x[2 * n + i] - x[i]) + c[i] * (w[i] - v[i])
-            r = B[i] * w[i] + h * (tau_m[i] - jt + c[i] * s_new[i])
-            ui, Fi = friction_solve_joint(fkind, ftable, i, B[i] + h * c[i], r, w[i], 0.0, h)
-            u_new[i] = ui
-            tau_f[i] = -Fi
-            ubar[i] = ui
+        _set_valued_solve_into(
+            x, tau_m, tau_ext, K, B, D, fkind, ftable, h, A, mv, gt, c, rhs, a, s_new, u_new,
+            tau_f, ubar,
+        )  # fmt: skip
     else:
-        # friction over the step F̄ = fa + fb·u (affine in the end velocity u)
-        if fkind == FRICTION_CUSTOM:
-            for i in range(n):
-                fa[i] = work[0, i]
-                fb[i] = work[1, i]
-        elif fkind == FRICTION_NONE:
-            for i in range(n):
-                fa[i] = 0.0
-                fb[i] = 0.0
-        else:
-            friction_linearize_into(fkind, ftable, w, z, h, fa, fb)  # F0, F1 at w
-        for i in range(n):
-            f0, f1 = fa[i], fb[i]
-            fa[i] = f0 + 0.5 * f1 * w[i]  # F0 + F1 ū
-            fb[i] = 0.5 * f1
-            if fkind == FRICTION_LUGRE:  # − ½σ0 (z⁺ − z), z⁺ = (z + h ū)/d
-                s0 = ftable[0, i]
-                d = lugre_denominator(w[i], h, s0, ftable[3, i], ftable[4, i], ftable[5, i])
-                fa[i] -= 0.5 * s0 * ((z[i] + 0.5 * h * w[i]) / d - z[i])
-                fb[i] -= 0.25 * s0 * h / d
-        for i in range(n):
-            ci = 0.25 * h * K[i] + 0.5 * D[i]
-            jt = K[i] * (x[2 * n + i] - x[i]) + ci * (w[i] - v[i])
-            mu = B[i] + h * ci + h * fb[i]
-            a[i] = (B[i] * w[i] + h * (tau_m[i] - jt - fa[i])) / mu
-            beta[i] = h * ci / mu
-            A[i, i] += h * ci * (B[i] + h * fb[i]) / mu
-            rhs[i] = mv[i] + h * (jt + ci * a[i] - gt[i] + tau_ext[i])
+        _step_friction_into(fkind, ftable, work, w, z, h, fa, fb)
+        _eliminate_motor_into(x, v, w, tau_m, tau_ext, K, B, D, h, A, mv, gt, fa, fb, a, beta, rhs)
         lu_factor_into(A)
         lu_solve_into(A, rhs, s_new)
-        for i in range(n):
-            ui = a[i] + beta[i] * s_new[i]
-            u_new[i] = ui
-            tau_f[i] = -(fa[i] + fb[i] * ui)
-            ubar[i] = 0.5 * (w[i] + ui)
-    for i in range(n):
-        x_new[i] = x[i] + 0.5 * h * (v[i] + s_new[i])
-        x_new[2 * n + i] = x[2 * n + i] + 0.5 * h * (w[i] + u_new[i])
+        _motor_velocity_into(w, s_new, a, beta, fa, fb, u_new, tau_f, ubar)
+    for i in range(n):  # trapezoidal positions
+        x_new[a_q + i] = x[a_q + i] + 0.5 * h * (v[i] + s_new[i])
+        x_new[a_th + i] = x[a_th + i] + 0.5 * h * (w[i] + u_new[i])
     if fkind != FRICTION_CUSTOM:
-        friction_advance_into(fkind, ftable, ubar, w, z, h, x_new[4 * n :])
+        friction_advance_into(fkind, ftable, ubar, w, z, h, x_new[a_z:])
 
 
 class _History:
