@@ -195,19 +195,16 @@ def _extrapolate_slow_part_into(M, C, g, h, have, M_prev, C_prev, g_prev, Mt, A,
 
 
 @njit(cache=True)
-def _link_system_into(Mt, A, v, mv, tmp):
+def _link_system_into(Mt, A, v, Mt_v, mv):
     """mv = M̃ v − (h/2) C̃ v (the link equation's explicit part); A = (h/2) C̃ becomes A + M̃."""
     n = v.shape[0]
     for i in range(n):
         s = 0.0
         for j in range(n):
             s -= A[i, j] * v[j]
-        mv[i] = s
+        mv[i] = s + Mt_v[i]
         for j in range(n):
             A[i, j] += Mt[min(i, j), max(i, j)]
-    symmetric_matvec_into(Mt, v, tmp)
-    for i in range(n):
-        mv[i] += tmp[i]
 
 
 @njit(cache=True)
@@ -248,20 +245,9 @@ def _set_valued_solve_into(
 
 
 @njit(cache=True)
-def _step_friction_into(fkind, ftable, work, w, z, h, fa, fb):
-    """F̄ = fa + fb·θ̇⁺: the motor friction over the step, affine in the end velocity."""
-    n = w.shape[0]
-    if fkind == FRICTION_CUSTOM:
-        for i in range(n):
-            fa[i] = work[0, i]
-            fb[i] = work[1, i]
-    elif fkind == FRICTION_NONE:
-        for i in range(n):
-            fa[i] = 0.0
-            fb[i] = 0.0
-    else:
-        friction_linearize_into(fkind, ftable, w, z, h, fa, fb)  # F0, F1 at w
-    for i in range(n):
+def _mean_friction_into(fkind, ftable, w, z, h, fa, fb):
+    """F0 + F1·θ̇⁺ about θ̇ (in fa, fb) -> F̄ = fa + fb·θ̇⁺, the friction over the step at ū."""
+    for i in range(w.shape[0]):
         f0, f1 = fa[i], fb[i]
         fa[i] = f0 + 0.5 * f1 * w[i]  # F0 + F1 ū
         fb[i] = 0.5 * f1
@@ -330,7 +316,8 @@ def implicit_flexible_step_into(
     # the slow part at t_n + h/2, extrapolated from t_{n-1} and t_n; A = M̃ + (h/2) C̃
     _extrapolate_slow_part_into(M, C, g, h, buf[0] != 0.0, M_prev, C_prev, g_prev, Mt, A, gt)
     buf[0] = 1.0
-    _link_system_into(Mt, A, v, mv, rhs)
+    symmetric_matvec_into(Mt, v, rhs)
+    _link_system_into(Mt, A, v, rhs, mv)
     joint_torque_into(x, K, D, tau_j)
     if fkind != FRICTION_CUSTOM and friction_is_set_valued(fkind, ftable):
         _set_valued_solve_into(
@@ -338,7 +325,14 @@ def implicit_flexible_step_into(
             tau_f, ubar,
         )  # fmt: skip
     else:
-        _step_friction_into(fkind, ftable, work, w, z, h, fa, fb)
+        # F̄ = fa + fb·θ̇⁺: the friction over the step, affine in the end velocity
+        if fkind == FRICTION_CUSTOM:
+            fa[:], fb[:] = work[0, :n], work[1, :n]
+        elif fkind == FRICTION_NONE:
+            fa[:], fb[:] = 0.0, 0.0
+        else:
+            friction_linearize_into(fkind, ftable, w, z, h, fa, fb)  # F0, F1 at w
+        _mean_friction_into(fkind, ftable, w, z, h, fa, fb)
         _eliminate_motor_into(x, v, w, tau_m, tau_ext, K, B, D, h, A, mv, gt, fa, fb, a, beta, rhs)
         lu_factor_into(A)
         lu_solve_into(A, rhs, s_new)
