@@ -176,34 +176,27 @@ def lu_solve_into(A, b, x):
 
 
 @njit(cache=True)
-def _extrapolate_slow_part_into(M, C, g, h, have, M_prev, C_prev, g_prev, Mt, A, gt):
-    """M̃, C̃, g̃ at t_n + h/2 from t_{n−1}, t_n (history ← t_n's); A = (h/2) C̃."""
+def _link_matrix_into(M, C, g, h, have, v, M_prev, C_prev, g_prev, Mt, A, gt, mv):
+    """M̃, C̃, g̃ at t_n + h/2 (AB2 from t_{n−1}, t_n; history ← t_n), A = M̃ + (h/2) C̃ and
+    mv = −(h/2) C̃ v: the link system's matrix and the Coriolis part of its right side."""
     n = g.shape[0]
     for i in range(n):
         gi = g[i]
         gt[i] = gi + 0.5 * (gi - g_prev[i]) if have else gi
         g_prev[i] = gi
+        s = 0.0
         for j in range(n):
             cij = C[i, j]
             ct = cij + 0.5 * (cij - C_prev[i, j]) if have else cij
             C_prev[i, j] = cij
             A[i, j] = 0.5 * h * ct
+            s -= A[i, j] * v[j]
+        mv[i] = s
         for j in range(i, n):
             m = M[i, j]
             Mt[i, j] = m + 0.5 * (m - M_prev[i, j]) if have else m
             M_prev[i, j] = m
-
-
-@njit(cache=True)
-def _link_system_into(Mt, A, v, Mt_v, mv):
-    """mv = M̃ v − (h/2) C̃ v (the link equation's explicit part); A = (h/2) C̃ becomes A + M̃."""
-    n = v.shape[0]
-    for i in range(n):
-        s = 0.0
-        for j in range(n):
-            s -= A[i, j] * v[j]
-        mv[i] = s + Mt_v[i]
-        for j in range(n):
+        for j in range(n):  # M̃ of rows < i is complete, and of row i from j = i on
             A[i, j] += Mt[min(i, j), max(i, j)]
 
 
@@ -314,10 +307,12 @@ def implicit_flexible_step_into(
     v, w, z = x[a_v : a_v + n], x[a_w : a_w + n], x[a_z:]
     s_new, u_new = x_new[a_v : a_v + n], x_new[a_w : a_w + n]
     # the slow part at t_n + h/2, extrapolated from t_{n-1} and t_n; A = M̃ + (h/2) C̃
-    _extrapolate_slow_part_into(M, C, g, h, buf[0] != 0.0, M_prev, C_prev, g_prev, Mt, A, gt)
+    have = buf[0] != 0.0
+    _link_matrix_into(M, C, g, h, have, v, M_prev, C_prev, g_prev, Mt, A, gt, mv)
     buf[0] = 1.0
     symmetric_matvec_into(Mt, v, rhs)
-    _link_system_into(Mt, A, v, rhs, mv)
+    for i in range(n):  # mv = M̃ v − (h/2) C̃ v
+        mv[i] += rhs[i]
     joint_torque_into(x, K, D, tau_j)
     if fkind != FRICTION_CUSTOM and friction_is_set_valued(fkind, ftable):
         _set_valued_solve_into(
