@@ -195,3 +195,32 @@ def test_registered_kernel_files_drop_their_stale_caches(tmp_path):
         assert src.resolve() in _jit.kernel_files()
     finally:
         _jit._REGISTRY.pop("userpkg_test", None)
+
+
+# --------------------------------------------------------------------------- function length
+MAX_FUNCTION_LINES = 80  # issue 15: def line to last line, docstring included
+
+
+def _long_functions(path: Path, root: Path = ROOT, limit: int = MAX_FUNCTION_LINES) -> list[str]:
+    """'name (lines) file:line' of every function in ``path`` longer than ``limit``."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            length = node.end_lineno - node.lineno + 1
+            if length > limit:
+                out.append(f"{node.name} ({length} lines) {path.relative_to(root)}:{node.lineno}")
+    return out
+
+
+@pytest.mark.parametrize("package", ["fjr_pin", "observers", "sims"])
+def test_no_function_over_80_lines(package):
+    long = [f for p in sorted((ROOT / package).rglob("*.py")) for f in _long_functions(p)]
+    assert not long, "split these into named steps:\n" + "\n".join(long)
+
+
+def test_the_length_check_sees_a_long_function(tmp_path):
+    body = "\n".join(f"    x{i} = {i}" for i in range(MAX_FUNCTION_LINES))
+    (tmp_path / "m.py").write_text(f"def short():\n    return 1\n\n\ndef long():\n{body}\n")
+    found = _long_functions(tmp_path / "m.py", root=tmp_path)
+    assert found == [f"long ({MAX_FUNCTION_LINES + 1} lines) m.py:5"]
