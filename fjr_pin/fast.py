@@ -275,7 +275,9 @@ def _address(a: np.ndarray, name: str, dtype, shape, order: str) -> int:
     return int(a.ctypes.data)
 
 
-@njit(cache=True)
+# One explicit signature: called with the module constants V_* (which numba types as
+# distinct literals) it would otherwise be compiled once per vector, ~15 times.
+@njit("float64[::1](float64[::1], int64[::1], int64)", cache=True)
 def vec(F, I, j):
     """The j-th length-n vector of block V."""
     n = I[I_N]
