@@ -36,6 +36,7 @@ import os
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -325,18 +326,22 @@ def sense_next(k, p, status):
 
 
 @njit(cache=True)
-def step_head(k, F, I, R):
-    """Measurements (views of the state, or of the sensors' output) and τ_j at step k."""
+def step_head(k, F, I, R, flexible=None, sensed=None):
+    """Measurements (views of the state, or of the sensors' output) and τ_j at step k.
+
+    ``flexible``, ``sensed``: None or True, the kernel's :class:`KernelVariant` (numba
+    compiles only the branch of the variant, see :func:`step_tail`).
+    """
     n, nx = I[I_N], I[I_NX]
     x = F[I[I_X] : I[I_X] + nx]
     tau_j = vec(F, I, V_TAU_J)
-    if I[I_SENS] != 0:  # step_sense ran: the measured signals, in sensor order
-        y = F[I[I_SMEAS] : I[I_SMEAS] + (5 if I[I_FLEX] != 0 else 2) * n]
-        if I[I_FLEX] != 0:
+    if sensed is not None:  # step_sense ran: the measured signals, in sensor order
+        y = F[I[I_SMEAS] : I[I_SMEAS] + (5 if flexible is not None else 2) * n]
+        if flexible is not None:
             return y[0:n], y[n : 2 * n], y[2 * n : 3 * n], y[3 * n : 4 * n], y[4 * n : 5 * n]
         empty = F[0:0]
         return y[0:n], y[n : 2 * n], empty, empty, empty
-    if I[I_FLEX] != 0:
+    if flexible is not None:
         a_q, a_v, a_th, a_w, _ = flexible_state_layout(n)
         joint_torque_into(x, vec(F, I, V_K), vec(F, I, V_D), tau_j)
         return x[a_q : a_q + n], x[a_v : a_v + n], x[a_th : a_th + n], x[a_w : a_w + n], tau_j
@@ -361,11 +366,13 @@ def impl_view(F, I):
 
 
 @njit(cache=True)
-def step_tail(k, M, C, g, F, I, R, impl=None):
+def step_tail(k, M, C, g, F, I, R, flexible=None, symplectic=None, implicit=None):
     """τ_m, recording, the plant step and the divergence check (after the components).
 
-    ``impl``: None, or integrator="implicit"'s buffer (:func:`impl_view`); a kernel
-    generated without it never compiles the implicit step (numba prunes the branch).
+    ``flexible``, ``symplectic``, ``implicit``: None or True, the generated kernel's
+    :class:`KernelVariant`. numba prunes a branch on ``arg is None`` from the argument's
+    type before typing it, so a kernel compiles only its own plant step: a rigid run
+    never compiles the flexible-joint step, a semi-implicit one not the symplectic kick.
     """
     n, x, x_new = state_views(F, I)
     nz = I[I_NZ]
@@ -380,18 +387,17 @@ def step_tail(k, M, C, g, F, I, R, impl=None):
     ft = F[I[I_FT] : I[I_FT] + 6 * n].reshape((6, n))
     work = work_view(F, I)
     h = F[0]
-    symplectic = I[I_SYMP] != 0
     ext, Cs = tau_ext, C
-    if symplectic:  # the kick: the fast step with C q̇ -> −Cᵀ q̇ (see symplectic_step)
+    if symplectic is not None:  # the kick: the fast step with C q̇ -> −Cᵀ q̇ (see symplectic_step)
         ext = vec(F, I, V_KICK_EXT)
         kick_torque_into(C, x[n : 2 * n], tau_ext, ext)
         Cs = F[I[I_ZERO_NN] : I[I_ZERO_NN] + n * n].reshape((n, n)).T  # zeros, F order
-    if impl is not None and I[I_FLEX] != 0:  # integrator="implicit" (fjr_pin.implicit)
+    if flexible is not None and implicit is not None:  # integrator="implicit"
         implicit_flexible_step_into(
             x, tau_m, ext, M, Cs, g, vec(F, I, V_K), vec(F, I, V_B), vec(F, I, V_D),
-            I[I_FKIND], ft, h, x_new, tau_f, tau_j, work, impl,
+            I[I_FKIND], ft, h, x_new, tau_f, tau_j, work, impl_view(F, I),
         )  # fmt: skip
-    elif I[I_FLEX] != 0:
+    elif flexible is not None:
         flexible_step_into(
             x, tau_m, ext, M, Cs, g, vec(F, I, V_K), vec(F, I, V_B), vec(F, I, V_D),
             I[I_FKIND], ft, h, x_new, tau_f, tau_j, work,
@@ -399,7 +405,7 @@ def step_tail(k, M, C, g, F, I, R, impl=None):
     else:
         rigid_step_into(x, tau_m, ext, M, Cs, g, I[I_FKIND], ft, h, x_new, tau_f, work)
     record_friction_into(rec, tau_f, n)
-    if symplectic:
+    if symplectic is not None:
         symmetric_matvec_into(M, x_new[n : 2 * n], vec(F, I, V_P))
         held_joints_into(I[I_FKIND], ft, I[I_FLEX] != 0, x_new[n : 2 * n], vec(F, I, V_HELD))
         kick = vec(F, I, V_TAU_F_KICK)
@@ -510,9 +516,9 @@ from numba import njit
 
 from fjr_pin.fast import (
     V_COMP, V_TAU_C, V_TAU_PREV, add_comp, component_terms, ctl_slices, obs_slices,
-    sense_next, step_buffers, step_head, step_ref, step_tail, vec,
+    step_buffers, step_head, step_ref, step_tail, vec,
 )
-from fjr_pin.fast import impl_view  # noqa: F401 (used when integrator="implicit")
+from fjr_pin.fast import sense_next  # noqa: F401 (used with non-ideal sensors)
 from fjr_pin.step import comp_reset_into
 {imports}
 
@@ -522,13 +528,13 @@ def step(k, p):
     M, C, g, F, I, R = step_buffers(p)
     Mm, Cm, gm = component_terms(p)
     dt = F[0]
-    q, dq, th, w, tj = step_head(k, F, I, R)
+    q, dq, th, w, tj = step_head(k, F, I, R, {head})
     tp = vec(F, I, V_TAU_PREV)
     comp_reset_into(vec(F, I, V_COMP))
 {observers}
     cpar, cst = ctl_slices(F, I)
     _ctl(k, dt, Mm, Cm, gm, q, dq, th, w, tj, step_ref(k, F, I), cpar, cst, vec(F, I, V_TAU_C))
-    return sense_next(k, p, step_tail(k, M, C, g, F, I, R, {impl}))
+    return {tail}
 '''
 
 _OBS_CALL = """    par, st, out = obs_slices(k, F, I, R, {j})
@@ -596,11 +602,55 @@ def _sources_digest(modules) -> str:
     return digest
 
 
-def _step_kernel(ctl_fn, obs_fns, implicit=False):
+@dataclass(frozen=True)
+class KernelVariant:
+    """The plant step a generated step kernel is compiled for (numba prunes the rest).
+
+    Read from the run's int table (:meth:`of`), so the kernel and the buffers it runs
+    on cannot disagree. Part of the kernel's key: a run compiles only what it uses.
+    """
+
+    flexible: bool
+    symplectic: bool
+    implicit: bool
+    sensed: bool
+
+    @classmethod
+    def of(cls, I: np.ndarray) -> KernelVariant:
+        """The variant of the run whose int table is ``I`` (see the I_* layout)."""
+        flexible = bool(I[I_FLEX])
+        return cls(flexible, bool(I[I_SYMP]), flexible and bool(I[I_IMPL]), bool(I[I_SENS]))
+
+    def key(self) -> str:
+        """The kernel-key suffix, e.g. ``"|rigid"`` or ``"|flexible|implicit|sensed"``."""
+        names = ("symplectic", "implicit", "sensed")
+        flags = (self.symplectic, self.implicit, self.sensed)
+        return (
+            "|flexible" * self.flexible
+            + "|rigid" * (not self.flexible)
+            + "".join(f"|{name}" for name, on in zip(names, flags, strict=True) if on)
+        )
+
+    def template_fields(self) -> dict[str, str]:
+        """The step_head arguments and the return expression of the generated step."""
+        flag = {True: "True", False: "None"}
+        tail = (
+            f"step_tail(k, M, C, g, F, I, R, {flag[self.flexible]}, {flag[self.symplectic]}, "
+            f"{flag[self.implicit]})"
+        )
+        return {
+            "head": f"{flag[self.flexible]}, {flag[self.sensed]}",
+            "tail": f"sense_next(k, p, {tail})" if self.sensed else tail,
+        }
+
+
+def _step_kernel(ctl_fn, obs_fns, variant: KernelVariant):
     """The generated, compiled step kernel for this controller/observers combination
-    (``implicit``: with integrator="implicit"'s plant step)."""
+    and plant step (:class:`KernelVariant`)."""
+    if not isinstance(variant, KernelVariant):
+        raise TypeError(f"_step_kernel: variant must be a KernelVariant, got {variant!r}")
     names = [_importable(ctl_fn)] + [_importable(f) for f in obs_fns]
-    key = "|".join(f"{m}.{n}" for m, n in names) + ("|implicit" if implicit else "")
+    key = "|".join(f"{m}.{n}" for m, n in names) + variant.key()
     digest = _sources_digest([m for m, _ in names])
     tag = hashlib.sha256((key + digest).encode()).hexdigest()[:16]
     if tag in _KERNEL_CACHE:
@@ -611,7 +661,7 @@ def _step_kernel(ctl_fn, obs_fns, implicit=False):
         key=key,
         imports="\n".join(imports),
         observers="\n".join(_OBS_CALL.format(j=j) for j in range(len(obs_fns))),
-        impl="impl_view(F, I)" if implicit else "None",
+        **variant.template_fields(),
     )
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
@@ -693,7 +743,7 @@ class CompiledRun:
             self.V[V_K], self.V[V_B], self.V[V_D] = plant.K, plant.B, plant.D
         self.R = np.empty((spec.n_steps + 1, col))  # every entry is written by the loop
         self.kernel, self.tag = _step_kernel(
-            ctl_spec.kernel, [o.kernel for o in obs_specs], implicit
+            ctl_spec.kernel, [o.kernel for o in obs_specs], KernelVariant.of(self.I)
         )
 
     def _allocate(self, ctl_spec, ref, obs_specs, sensing, implicit):
