@@ -41,23 +41,31 @@ def motor_targets_into(mode, q_d, g_d, K, theta_d):
         theta_d[i] = q_d[i] + g_d[i] / K[i] if mode == 0 else q_d[i]
 
 
+# One kernel per law: a run compiles only the law it uses (fjr_pin.fast's cold start).
 @njit(cache=True)
-def pd_controller_kernel(k, dt, M, C, g, q, dq, theta, dtheta, tau_j, ref, par, st, tau_c):
-    """The compiled-component kernel of JointPDGravity and MotorPD (fjr_pin.protocols).
+def joint_pd_kernel(k, dt, M, C, g, q, dq, theta, dtheta, tau_j, ref, par, st, tau_c):
+    """The compiled-component kernel of JointPDGravity (fjr_pin.protocols).
 
-    ref = [q_d, q̇_d, g(q_d)] at this step; par = [kp, kd, K, flags] with flags[0] the
-    law (0 joint PD + g(q) if flags[1], 1 motor PD with feedforward code flags[2]).
-    st = scratch (n,).
+    ref = [q_d, q̇_d, g(q_d)] at this step; par = [kp, kd, K, flags]: + g(q) if
+    flags[1]. st = zeros (n,), the feedforward without gravity compensation.
     """
     n = tau_c.shape[0]
-    kp, kd, K = par[0:n], par[n : 2 * n], par[2 * n : 3 * n]
-    law, gravity, mode = par[3 * n], par[3 * n + 1], par[3 * n + 2]
+    kp, kd, gravity = par[0:n], par[n : 2 * n], par[3 * n + 1]
+    pd_law_into(kp, kd, ref[0:n], ref[n : 2 * n], q, dq, g if gravity != 0.0 else st, tau_c)
+
+
+@njit(cache=True)
+def motor_pd_kernel(k, dt, M, C, g, q, dq, theta, dtheta, tau_j, ref, par, st, tau_c):
+    """The compiled-component kernel of MotorPD (fjr_pin.protocols).
+
+    ref = [q_d, q̇_d, g(q_d)] at this step; par = [kp, kd, K, flags] with the
+    feedforward code flags[2] (:data:`FEEDFORWARD`). st = scratch (n,), θ_d.
+    """
+    n = tau_c.shape[0]
+    kp, kd, K, mode = par[0:n], par[n : 2 * n], par[2 * n : 3 * n], par[3 * n + 2]
     q_d, dq_d, g_d = ref[0:n], ref[n : 2 * n], ref[2 * n : 3 * n]
-    if law == 0.0:
-        pd_law_into(kp, kd, q_d, dq_d, q, dq, g if gravity != 0.0 else st, tau_c)
-    else:
-        motor_targets_into(int(mode), q_d, g_d, K, st)
-        pd_law_into(kp, kd, st, dq_d, theta, dtheta, g_d, tau_c)
+    motor_targets_into(int(mode), q_d, g_d, K, st)
+    pd_law_into(kp, kd, st, dq_d, theta, dtheta, g_d, tau_c)
 
 
 class _PD:
@@ -137,7 +145,7 @@ class JointPDGravity(_PD):
         par = np.concatenate(
             [self._kp, self._kd, np.ones(n), [0.0, float(self.gravity_compensation), 0.0]]
         )
-        return CompiledSpec(pd_controller_kernel, par, np.zeros(n), ("tau_c",), ref)
+        return CompiledSpec(joint_pd_kernel, par, np.zeros(n), ("tau_c",), ref)
 
 
 @dataclass(repr=False)
@@ -250,7 +258,7 @@ class MotorPD(_PD):
         par = np.concatenate(
             [self._kp, self._kd, _f(self._K, n), [1.0, 0.0, float(FEEDFORWARD[self.feedforward])]]
         )
-        return CompiledSpec(pd_controller_kernel, par, np.zeros(n), ("tau_c",), ref)
+        return CompiledSpec(motor_pd_kernel, par, np.zeros(n), ("tau_c",), ref)
 
 
 def _f(a, n: int) -> np.ndarray:
