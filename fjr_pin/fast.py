@@ -36,6 +36,7 @@ import os
 import sys
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -549,8 +550,59 @@ def _compiling_notice() -> None:
     print("compiling the simulation kernels (first run only) …", file=sys.stderr, flush=True)
 
 
+#: numba's LLVM optimisation level while a step kernel compiles (and every kernel it calls
+#: that compiles with it), unless NUMBA_OPT is set. The step's time is the same at 1 as at
+#: numba's default 3 (panda, benchmarks/step_cost.py: 7.9 µs both) while a cold first run
+#: compiles ~2 s faster: most of the step is Pinocchio's, and the kernels are short loops.
+STEP_OPT_LEVEL = 1
+
+
+@contextmanager
+def _opt_level(level: int):
+    """numba's optimisation level set to ``level`` for what compiles inside the block.
+
+    numba reads ``config.OPT`` whenever it builds a pass pipeline, so the level applies
+    to these compiles only; the compiler lock is held so that no other thread compiles
+    at it meanwhile. An explicit NUMBA_OPT is the user's choice and is kept.
+    """
+    if "NUMBA_OPT" in os.environ or numba_config.DISABLE_JIT:
+        yield
+        return
+    from numba.core.compiler_lock import global_compiler_lock
+    from numba.core.registry import cpu_target
+
+    with global_compiler_lock:
+        cpu_target.target_context.codegen()  # its target machine keeps the process's level
+        saved = numba_config.OPT
+        numba_config.OPT = numba_config._OptLevel(level)
+        try:
+            yield
+        finally:
+            numba_config.OPT = saved
+
+
+def _compile_step(kernel, tag: str) -> None:
+    """Compile the step kernel for (k, p) — or load it from numba's cache — now.
+
+    Prints :func:`_compiling_notice` if that takes more than a second and records the
+    time in :func:`compile_seconds`.
+    """
+    if not hasattr(kernel, "compile") or kernel.overloads:
+        return
+    notice = threading.Timer(1.0, _compiling_notice)  # printed only if it takes > 1 s
+    notice.daemon = True
+    t0 = time.perf_counter()
+    notice.start()
+    try:
+        with _opt_level(STEP_OPT_LEVEL):
+            kernel.compile((types.int64, types.int64))
+    finally:
+        notice.cancel()
+    _COMPILE_SECONDS.setdefault(tag, time.perf_counter() - t0)
+
+
 def compile_seconds() -> dict[str, float]:
-    """Seconds the first call of each generated step kernel took in this process, by key.
+    """Seconds each generated step kernel took to compile in this process, by key.
 
     A value well below a second means numba loaded the kernel from its cache.
     """
@@ -675,6 +727,7 @@ def _step_kernel(ctl_fn, obs_fns, variant: KernelVariant):
     module = importlib.util.module_from_spec(spec)
     sys.modules[modname] = module
     spec.loader.exec_module(module)
+    _compile_step(module.step, tag)
     _KERNEL_CACHE[tag] = module.step
     return module.step, tag
 
