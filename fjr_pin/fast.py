@@ -490,14 +490,19 @@ def step_finish_sensed(k, p):
     return sense_next(k, p, step_finish(p))
 
 
-@njit(cache=True)
+#: The argument types of obs_slices/add_comp: explicit, like vec's, because the generated
+#: kernel passes the observer's index j as a literal (one compile per index otherwise).
+_OBS_ARGS = "(int64, float64[::1], int64[::1], float64[:, ::1], int64)"
+
+
+@njit(_OBS_ARGS, cache=True)
 def obs_slices(k, F, I, R, j):
     """(par, st, out) of observer j at step k."""
     b = I_OBS + OBS_STRIDE * j
     return F[I[b] : I[b + 1]], F[I[b + 2] : I[b + 3]], R[k, I[b + 4] : I[b + 5]]
 
 
-@njit(cache=True)
+@njit(_OBS_ARGS, cache=True)
 def add_comp(k, F, I, R, j):
     """Σ tau_comp += observer j's tau_comp (if it has one)."""
     c = I[I_OBS + OBS_STRIDE * j + 6]
