@@ -177,6 +177,10 @@ F_HEAD = 2
 
 STATUS_OK, STATUS_DIVERGED, STATUS_BAD_COMMAND, STATUS_DRIFT = 0, 1, 2, 3
 
+# Kernels only the generated step (or another kernel) calls are compiled with
+# no_cpython_wrapper=True: numba then builds no Python entry point for them (the
+# boxing/unboxing of their array arguments), ~0.4 s of a cold demo.
+
 # --------------------------------------------------------------------------- buffers
 # The step kernel receives its arrays as raw addresses (one int64 table, P_*), not as
 # numpy arrays. Arrays numba unboxes at the call carry a reference-counted owner, so
@@ -211,7 +215,7 @@ f64_pointer = _pointer_intrinsic(types.float64)
 i64_pointer = _pointer_intrinsic(types.int64)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def step_buffers(p):
     """(M, C, g, F, I, R) of the run from the address table at address p."""
     P = carray(i64_pointer(p), (P_SIZE,))
@@ -225,7 +229,7 @@ def step_buffers(p):
     return M, C, g, F, I, R
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def component_terms(p):
     """(M, C, g) at the measured state, the ones the controller and observers see."""
     P = carray(i64_pointer(p), (P_SIZE,))
@@ -236,7 +240,7 @@ def component_terms(p):
     return M, C, g
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def noise_rows(p):
     """The run's pre-drawn standard normals, shape (samples, columns)."""
     P = carray(i64_pointer(p), (P_SIZE,))
@@ -279,7 +283,7 @@ def _address(a: np.ndarray, name: str, dtype, shape, order: str) -> int:
 
 # One explicit signature: called with the module constants V_* (which numba types as
 # distinct literals) it would otherwise be compiled once per vector, ~15 times.
-@njit("float64[::1](float64[::1], int64[::1], int64)", cache=True)
+@njit("float64[::1](float64[::1], int64[::1], int64)", cache=True, no_cpython_wrapper=True)
 def vec(F, I, j):
     """The j-th length-n vector of block V."""
     n = I[I_N]
@@ -326,7 +330,7 @@ def sense_next(k, p, status):
     return status
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def step_head(k, F, I, R, flexible=None, sensed=None):
     """Measurements (views of the state, or of the sensors' output) and τ_j at step k.
 
@@ -351,7 +355,7 @@ def step_head(k, F, I, R, flexible=None, sensed=None):
     return x[a_q : a_q + n], x[a_v : a_v + n], empty, empty, empty
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def step_ref(k, F, I):
     """The controller's reference row of step k (the only row for a constant one)."""
     n3 = 3 * I[I_N]
@@ -360,13 +364,13 @@ def step_ref(k, F, I):
     return F[a : a + n3]
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def impl_view(F, I):
     """The history/scratch buffer of integrator="implicit" (:mod:`fjr_pin.implicit`)."""
     return F[I[I_IMPL] : I[I_IMPL] + implicit_buffer_size(I[I_N])]
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def step_tail(k, M, C, g, F, I, R, flexible=None, symplectic=None, implicit=None):
     """τ_m, recording, the plant step and the divergence check (after the components).
 
@@ -416,21 +420,21 @@ def step_tail(k, M, C, g, F, I, R, flexible=None, symplectic=None, implicit=None
     return step_commit(F, I)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def state_views(F, I):
     """(n, x, x_new): the joint count and the state before and after the step."""
     nx = I[I_NX]
     return I[I_N], F[I[I_X] : I[I_X] + nx], F[I[I_XN] : I[I_XN] + nx]
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def work_view(F, I):
     """The plant step's scratch array, shape ``step_work_shape(n)``."""
     rows, cols = step_work_shape(I[I_N])
     return F[I[I_WORK] : I[I_WORK] + rows * cols].reshape((rows, cols))
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def step_commit(F, I):
     """Divergence check, then x <- x_new and τ_m,prev <- τ_m."""
     n, x, x_new = state_views(F, I)
@@ -495,14 +499,14 @@ def step_finish_sensed(k, p):
 _OBS_ARGS = "(int64, float64[::1], int64[::1], float64[:, ::1], int64)"
 
 
-@njit(_OBS_ARGS, cache=True)
+@njit(_OBS_ARGS, cache=True, no_cpython_wrapper=True)
 def obs_slices(k, F, I, R, j):
     """(par, st, out) of observer j at step k."""
     b = I_OBS + OBS_STRIDE * j
     return F[I[b] : I[b + 1]], F[I[b + 2] : I[b + 3]], R[k, I[b + 4] : I[b + 5]]
 
 
-@njit(_OBS_ARGS, cache=True)
+@njit(_OBS_ARGS, cache=True, no_cpython_wrapper=True)
 def add_comp(k, F, I, R, j):
     """Σ tau_comp += observer j's tau_comp (if it has one)."""
     c = I[I_OBS + OBS_STRIDE * j + 6]
@@ -510,7 +514,7 @@ def add_comp(k, F, I, R, j):
         comp_add_into(vec(F, I, V_COMP), R[k, c : c + I[I_N]])
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def ctl_slices(F, I):
     """(par, st) of the controller."""
     return F[I[I_CPAR] : I[I_CPAR_END]], F[I[I_CST] : I[I_CST_END]]
