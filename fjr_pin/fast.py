@@ -590,21 +590,28 @@ def _opt_level(level: int):
             numba_config.OPT = saved
 
 
-def _compile_step(kernel, tag: str) -> None:
-    """Compile the step kernel for (k, p) — or load it from numba's cache — now.
+def _compile_step(kernel, tag: str, variant: KernelVariant) -> None:
+    """Compile the step kernel for (k, p) — or load it from numba's cache — now, with
+    the drift kernels the driver calls after it in a symplectic run.
 
     Prints :func:`_compiling_notice` if that takes more than a second and records the
     time in :func:`compile_seconds`.
     """
     if not hasattr(kernel, "compile") or kernel.overloads:
         return
+    i64 = types.int64
+    todo = [(kernel, (i64, i64))]
+    if variant.symplectic:
+        todo += [(step_drift, (i64,)), (step_finish_sensed, (i64, i64))]
+        todo += [(step_hold, (i64, i64))] if not variant.flexible else []
     notice = threading.Timer(1.0, _compiling_notice)  # printed only if it takes > 1 s
     notice.daemon = True
     t0 = time.perf_counter()
     notice.start()
     try:
         with _opt_level(STEP_OPT_LEVEL):
-            kernel.compile((types.int64, types.int64))
+            for dispatcher, sig in todo:
+                dispatcher.compile(sig)
     finally:
         notice.cancel()
     _COMPILE_SECONDS.setdefault(tag, time.perf_counter() - t0)
@@ -736,7 +743,7 @@ def _step_kernel(ctl_fn, obs_fns, variant: KernelVariant):
     module = importlib.util.module_from_spec(spec)
     sys.modules[modname] = module
     spec.loader.exec_module(module)
-    _compile_step(module.step, tag)
+    _compile_step(module.step, tag, variant)
     _KERNEL_CACHE[tag] = module.step
     return module.step, tag
 
