@@ -46,7 +46,7 @@ from numba import carray, farray, njit, types
 from numba.core import config as numba_config
 from numba.extending import intrinsic
 
-from .friction import friction_is_set_valued
+from .friction import FRICTION_CURVE, friction_is_set_valued
 from .implicit import implicit_buffer_size, implicit_flexible_step_into
 from .loads import JointTorque, PointForce, point_jacobian
 from .plant import (
@@ -331,7 +331,7 @@ def sense_next(k, p, status):
 
 
 @njit(cache=True, no_cpython_wrapper=True)
-def step_head(k, F, I, R, flexible=None, sensed=None):
+def step_head(k, F, I, R, flexible, sensed):
     """Measurements (views of the state, or of the sensors' output) and τ_j at step k.
 
     ``flexible``, ``sensed``: None or True, the kernel's :class:`KernelVariant` (numba
@@ -371,13 +371,15 @@ def impl_view(F, I):
 
 
 @njit(cache=True, no_cpython_wrapper=True)
-def step_tail(k, M, C, g, F, I, R, flexible=None, symplectic=None, implicit=None):
+def step_tail(k, M, C, g, F, I, R, flexible, symplectic, implicit, set_valued, curves):
     """τ_m, recording, the plant step and the divergence check (after the components).
 
-    ``flexible``, ``symplectic``, ``implicit``: None or True, the generated kernel's
-    :class:`KernelVariant`. numba prunes a branch on ``arg is None`` from the argument's
-    type before typing it, so a kernel compiles only its own plant step: a rigid run
-    never compiles the flexible-joint step, a semi-implicit one not the symplectic kick.
+    ``flexible``, ``symplectic``, ``implicit``, ``set_valued``, ``curves``: None or
+    True, the generated kernel's :class:`KernelVariant`. numba prunes a branch on ``arg
+    is None`` from the argument's type before typing it, so a kernel compiles only its
+    own plant step: a rigid run never compiles the flexible-joint step, a semi-implicit
+    one not the symplectic kick, a LuGre one not the Stribeck curve nor the set-valued
+    Gauss-Seidel solve.
     """
     n, x, x_new = state_views(F, I)
     nz = I[I_NZ]
@@ -408,7 +410,9 @@ def step_tail(k, M, C, g, F, I, R, flexible=None, symplectic=None, implicit=None
             I[I_FKIND], ft, h, x_new, tau_f, tau_j, work,
         )  # fmt: skip
     else:
-        rigid_step_into(x, tau_m, ext, M, Cs, g, I[I_FKIND], ft, h, x_new, tau_f, work)
+        rigid_step_into(
+            x, tau_m, ext, M, Cs, g, I[I_FKIND], ft, h, x_new, tau_f, work, set_valued, curves
+        )
     record_friction_into(rec, tau_f, n)
     if symplectic is not None:
         symmetric_matvec_into(M, x_new[n : 2 * n], vec(F, I, V_P))
@@ -682,17 +686,28 @@ class KernelVariant:
     symplectic: bool
     implicit: bool
     sensed: bool
+    #: A rigid plant whose friction is a Coulomb/Stribeck curve (FRICTION_CURVE) / is
+    #: set-valued (exact sign); the flexible step treats every law joint by joint.
+    curves: bool = True
+    set_valued: bool = True
 
     @classmethod
-    def of(cls, I: np.ndarray) -> KernelVariant:
-        """The variant of the run whose int table is ``I`` (see the I_* layout)."""
+    def of(cls, I: np.ndarray, F: np.ndarray) -> KernelVariant:
+        """The variant of the run with int table ``I`` and float buffer ``F`` (I_*)."""
         flexible = bool(I[I_FLEX])
-        return cls(flexible, bool(I[I_SYMP]), flexible and bool(I[I_IMPL]), bool(I[I_SENS]))
+        n, fkind = int(I[I_N]), int(I[I_FKIND])
+        ftable = F[I[I_FT] : I[I_FT] + 6 * n].reshape((6, n))
+        curves = not flexible and fkind == FRICTION_CURVE
+        set_valued = curves and bool(friction_is_set_valued(fkind, ftable))
+        return cls(
+            flexible, bool(I[I_SYMP]), flexible and bool(I[I_IMPL]), bool(I[I_SENS]), curves,
+            set_valued,
+        )  # fmt: skip
 
     def key(self) -> str:
         """The kernel-key suffix, e.g. ``"|rigid"`` or ``"|flexible|implicit|sensed"``."""
-        names = ("symplectic", "implicit", "sensed")
-        flags = (self.symplectic, self.implicit, self.sensed)
+        names = ("symplectic", "implicit", "sensed", "curves", "set-valued")
+        flags = (self.symplectic, self.implicit, self.sensed, self.curves, self.set_valued)
         return (
             "|flexible" * self.flexible
             + "|rigid" * (not self.flexible)
@@ -702,10 +717,8 @@ class KernelVariant:
     def template_fields(self) -> dict[str, str]:
         """The step_head arguments and the return expression of the generated step."""
         flag = {True: "True", False: "None"}
-        tail = (
-            f"step_tail(k, M, C, g, F, I, R, {flag[self.flexible]}, {flag[self.symplectic]}, "
-            f"{flag[self.implicit]})"
-        )
+        flags = (self.flexible, self.symplectic, self.implicit, self.set_valued, self.curves)
+        tail = f"step_tail(k, M, C, g, F, I, R, {', '.join(flag[f] for f in flags)})"
         return {
             "head": f"{flag[self.flexible]}, {flag[self.sensed]}",
             "tail": f"sense_next(k, p, {tail})" if self.sensed else tail,
@@ -812,7 +825,7 @@ class CompiledRun:
             self.V[V_K], self.V[V_B], self.V[V_D] = plant.K, plant.B, plant.D
         self.R = np.empty((spec.n_steps + 1, col))  # every entry is written by the loop
         self.kernel, self.tag = _step_kernel(
-            ctl_spec.kernel, [o.kernel for o in obs_specs], KernelVariant.of(self.I)
+            ctl_spec.kernel, [o.kernel for o in obs_specs], KernelVariant.of(self.I, self.F)
         )
 
     def _allocate(self, ctl_spec, ref, obs_specs, sensing, implicit):

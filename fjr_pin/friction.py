@@ -248,10 +248,12 @@ FRICTION_CUSTOM = -1
 
 
 @register_jitable
-def friction_linearize_into(kind, table, v, z, h, f0, f1):
+def friction_linearize_into(kind, table, v, z, h, f0, f1, curves=True):
     """Write F0, F1 of the step (see ``linearize``) per joint into f0, f1 [N·m, N·m·s/rad].
 
     ``kind``/``table`` from :func:`friction_table`; v [rad/s] and z [rad] per joint.
+    ``curves``: None when ``kind`` is known not to be FRICTION_CURVE (a compiled caller
+    then does not compile the curve's law; numba prunes ``is None`` branches).
     """
     n = v.shape[0]
     for i in range(n):
@@ -267,7 +269,7 @@ def friction_linearize_into(kind, table, v, z, h, f0, f1):
                 table[4, i],
                 table[5, i],
             )
-        elif kind == FRICTION_CURVE:
+        elif curves is not None and kind == FRICTION_CURVE:
             a, b = stribeck_linearize(
                 v[i], table[0, i], table[1, i], table[2, i], table[3, i], table[4, i], table[5, i]
             )

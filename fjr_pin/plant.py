@@ -347,7 +347,9 @@ def flexible_step_into(
 
 
 @njit(cache=True)
-def rigid_step_into(x, tau, tau_ext, M, C, g, fkind, ftable, h, x_new, tau_f, work):
+def rigid_step_into(
+    x, tau, tau_ext, M, C, g, fkind, ftable, h, x_new, tau_f, work, set_valued=True, curves=True
+):
     """One semi-implicit step of the rigid plant with implicit friction, in place.
 
     M q̇⁺ = M q̇ + h(τ + τ_ext − C q̇ − g) − h F(q̇⁺),  q⁺ = q + h q̇⁺; x = [q, q̇, z].
@@ -355,7 +357,9 @@ def rigid_step_into(x, tau, tau_ext, M, C, g, fkind, ftable, h, x_new, tau_f, wo
     Stribeck friction (exact sign) couples the joints' stick/slip through M and is
     solved by projected Gauss–Seidel with the per-joint law of
     :func:`fjr_pin.friction.friction_solve_joint`. work: ``step_work_shape(n)``;
-    ``FRICTION_CUSTOM`` as in :func:`flexible_step_into`.
+    ``FRICTION_CUSTOM`` as in :func:`flexible_step_into`. ``set_valued``, ``curves``: None
+    when the friction is known not to be set-valued / a curve (the compiled loop's
+    :class:`fjr_pin.fast.KernelVariant`): numba then prunes those laws from the kernel.
     """
     n = tau.shape[0]
     F0, F1, rhs, mv, F = work[0, :n], work[1, :n], work[2, :n], work[3, :n], work[4, :n]
@@ -366,7 +370,11 @@ def rigid_step_into(x, tau, tau_ext, M, C, g, fkind, ftable, h, x_new, tau_f, wo
     _momentum_minus_coriolis_into(M, C, v, h, mv)
     for i in range(n):
         rhs[i] = mv[i] + h * (tau[i] + tau_ext[i] - g[i])
-    if fkind != FRICTION_CUSTOM and friction_is_set_valued(fkind, ftable):
+    if (
+        set_valued is not None
+        and fkind != FRICTION_CUSTOM
+        and friction_is_set_valued(fkind, ftable)
+    ):
         for i in range(n):
             v_new[i] = v[i]
         for _sweep in range(200):
@@ -384,7 +392,7 @@ def rigid_step_into(x, tau, tau_ext, M, C, g, fkind, ftable, h, x_new, tau_f, wo
                 break
     else:
         if fkind != FRICTION_CUSTOM:
-            friction_linearize_into(fkind, ftable, v, z, h, F0, F1)
+            friction_linearize_into(fkind, ftable, v, z, h, F0, F1, curves)
         for i in range(n):
             rhs[i] -= h * F0[i]
             shift[i] = h * F1[i]

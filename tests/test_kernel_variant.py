@@ -14,33 +14,37 @@ import numpy as np
 import pytest
 
 from fjr_pin import fast
-from fjr_pin.fast import I_FLEX, I_IMPL, I_OBS, I_SENS, I_SYMP, KernelVariant
+from fjr_pin.fast import I_FLEX, I_FT, I_IMPL, I_N, I_OBS, I_SENS, I_SYMP, KernelVariant
 
 
-def table(flexible=0, symplectic=0, impl_offset=0, sensed=0) -> np.ndarray:
-    """An int table with only the variant's entries set (I_IMPL: the block's offset)."""
+def table(flexible=0, symplectic=0, impl_offset=0, sensed=0) -> tuple[np.ndarray, np.ndarray]:
+    """(I, F) with only the variant's entries set (I_IMPL: the block's offset), 2 joints
+    without friction (FRICTION_NONE, its table of zeros at F[2:14])."""
     I = np.zeros(I_OBS, dtype=np.int64)
     I[I_FLEX], I[I_SYMP], I[I_IMPL], I[I_SENS] = flexible, symplectic, impl_offset, sensed
-    return I
+    I[I_N], I[I_FT] = 2, 2
+    return I, np.zeros(14)
 
 
 def test_the_variant_is_read_from_the_int_table():
-    assert KernelVariant.of(table()) == KernelVariant(False, False, False, False)
-    v = KernelVariant.of(table(flexible=1, symplectic=1, impl_offset=40, sensed=1))
-    assert v == KernelVariant(True, True, True, True)
+    assert KernelVariant.of(*table()) == KernelVariant(False, False, False, False, False, False)
+    v = KernelVariant.of(*table(flexible=1, symplectic=1, impl_offset=40, sensed=1))
+    assert v == KernelVariant(True, True, True, True, False, False)
     # integrator="implicit" on a rigid arm runs the rigid step (no implicit buffer used)
-    assert not KernelVariant.of(table(flexible=0, impl_offset=40)).implicit
+    assert not KernelVariant.of(*table(flexible=0, impl_offset=40)).implicit
 
 
 def test_every_variant_has_its_own_key_and_template():
     variants = [KernelVariant(*flags) for flags in itertools.product((False, True), repeat=4)]
     assert len({v.key() for v in variants}) == len(variants)
     assert len({tuple(v.template_fields().items()) for v in variants}) == len(variants)
-    rigid = KernelVariant(False, False, False, False).template_fields()
+    rigid = KernelVariant(False, False, False, False, False, False).template_fields()
     assert rigid["head"] == "None, None"
-    assert rigid["tail"] == "step_tail(k, M, C, g, F, I, R, None, None, None)"
-    sensed = KernelVariant(True, False, True, True).template_fields()
-    assert sensed["tail"] == "sense_next(k, p, step_tail(k, M, C, g, F, I, R, True, None, True))"
+    assert rigid["tail"] == "step_tail(k, M, C, g, F, I, R, None, None, None, None, None)"
+    sensed = KernelVariant(True, False, True, True, False, False).template_fields()
+    assert sensed["tail"] == (
+        "sense_next(k, p, step_tail(k, M, C, g, F, I, R, True, None, True, None, None))"
+    )
 
 
 def test_a_kernel_without_a_variant_is_refused():
