@@ -44,7 +44,7 @@ import numpy as np
 import pinocchio as pin
 from numba import carray, farray, njit, types
 from numba.core import config as numba_config
-from numba.extending import intrinsic
+from numba.extending import intrinsic, register_jitable
 
 from .friction import FRICTION_CURVE, friction_is_set_valued
 from .implicit import implicit_buffer_size, implicit_flexible_step_into
@@ -75,7 +75,7 @@ from .protocols import (  # noqa: F401 (as_float & co. re-exported for one relea
     output_layout,
     output_width,
 )
-from .sensors import sense_into
+from .sensors import sense_into, signal_layout
 from .step import (
     REC_KEYS,  # noqa: F401 (re-exported)
     RecordingLayout,
@@ -215,14 +215,20 @@ f64_pointer = _pointer_intrinsic(types.float64)
 i64_pointer = _pointer_intrinsic(types.int64)
 
 
+@register_jitable
+def _terms_at(P, i_m, i_c, i_g):
+    """(M, C, g) at the addresses P[i_m], P[i_c], P[i_g] (M, C Fortran-ordered n×n)."""
+    n = P[P_N]
+    M = farray(f64_pointer(P[i_m]), (n, n))
+    C = farray(f64_pointer(P[i_c]), (n, n))
+    return M, C, carray(f64_pointer(P[i_g]), (n,))
+
+
 @njit(cache=True, no_cpython_wrapper=True)
 def step_buffers(p):
     """(M, C, g, F, I, R) of the run from the address table at address p."""
     P = carray(i64_pointer(p), (P_SIZE,))
-    n = P[P_N]
-    M = farray(f64_pointer(P[P_M]), (n, n))
-    C = farray(f64_pointer(P[P_C]), (n, n))
-    g = carray(f64_pointer(P[P_G]), (n,))
+    M, C, g = _terms_at(P, P_M, P_C, P_G)
     F = carray(f64_pointer(P[P_F]), (P[P_NF],))
     I = carray(i64_pointer(P[P_I]), (P[P_NI],))
     R = carray(f64_pointer(P[P_R]), (P[P_ROWS], P[P_COLS]))
@@ -232,12 +238,7 @@ def step_buffers(p):
 @njit(cache=True, no_cpython_wrapper=True)
 def component_terms(p):
     """(M, C, g) at the measured state, the ones the controller and observers see."""
-    P = carray(i64_pointer(p), (P_SIZE,))
-    n = P[P_N]
-    M = farray(f64_pointer(P[P_MM]), (n, n))
-    C = farray(f64_pointer(P[P_CM]), (n, n))
-    g = carray(f64_pointer(P[P_GM]), (n,))
-    return M, C, g
+    return _terms_at(carray(i64_pointer(p), (P_SIZE,)), P_MM, P_CM, P_GM)
 
 
 @njit(cache=True, no_cpython_wrapper=True)
@@ -304,13 +305,15 @@ def step_sense(k, p):
     true = F[I[I_STRUE] : I[I_SMEAS]]
     sn = true.shape[0]
     meas = F[I[I_SMEAS] : I[I_SMEAS] + sn]
-    for i in range(min(sn, 4 * n)):  # q, q̇ (, θ, θ̇) lead the state in sensor order
-        true[i] = x[i]
+    s_q, s_v, s_th, s_w, s_tj, _ = signal_layout(n)
+    x_q, x_v, x_th, x_w, _ = flexible_state_layout(n)  # a rigid x starts the same: q, q̇
+    for i in range(n):
+        true[s_q + i], true[s_v + i] = x[x_q + i], x[x_v + i]
     if I[I_FLEX] != 0:
         tau_j = vec(F, I, V_TAU_J)
         joint_torque_into(x, vec(F, I, V_K), vec(F, I, V_D), tau_j)
         for i in range(n):
-            true[4 * n + i] = tau_j[i]
+            true[s_th + i], true[s_w + i], true[s_tj + i] = x[x_th + i], x[x_w + i], tau_j[i]
     hist = F[I[I_HIST] : I[I_HIST] + I[I_HIST_ROWS] * sn].reshape((I[I_HIST_ROWS], sn))
     sense_into(k, n, true, F[I[I_SPAR] : I[I_SPAR_END]], hist, noise_rows(p)[k], meas)
     c = I[I_COL_MEAS]
@@ -341,11 +344,13 @@ def step_head(k, F, I, R, flexible, sensed):
     x = F[I[I_X] : I[I_X] + nx]
     tau_j = vec(F, I, V_TAU_J)
     if sensed is not None:  # step_sense ran: the measured signals, in sensor order
-        y = F[I[I_SMEAS] : I[I_SMEAS] + (5 if flexible is not None else 2) * n]
+        s_q, s_v, s_th, s_w, s_tj, s_end = signal_layout(n)
+        y = F[I[I_SMEAS] : I[I_SMEAS] + (s_end if flexible is not None else s_th)]
+        q, v = y[s_q : s_q + n], y[s_v : s_v + n]
         if flexible is not None:
-            return y[0:n], y[n : 2 * n], y[2 * n : 3 * n], y[3 * n : 4 * n], y[4 * n : 5 * n]
+            return q, v, y[s_th : s_th + n], y[s_w : s_w + n], y[s_tj : s_tj + n]
         empty = F[0:0]
-        return y[0:n], y[n : 2 * n], empty, empty, empty
+        return q, v, empty, empty, empty
     if flexible is not None:
         a_q, a_v, a_th, a_w, _ = flexible_state_layout(n)
         joint_torque_into(x, vec(F, I, V_K), vec(F, I, V_D), tau_j)
@@ -394,10 +399,11 @@ def step_tail(k, M, C, g, F, I, R, flexible, symplectic, implicit, set_valued, c
     ft = F[I[I_FT] : I[I_FT] + 6 * n].reshape((6, n))
     work = work_view(F, I)
     h = F[0]
+    a_v = rigid_state_layout(n)[1]  # q̇ sits at the same offset in the flexible state
     ext, Cs = tau_ext, C
     if symplectic is not None:  # the kick: the fast step with C q̇ -> −Cᵀ q̇ (see symplectic_step)
         ext = vec(F, I, V_KICK_EXT)
-        kick_torque_into(C, x[n : 2 * n], tau_ext, ext)
+        kick_torque_into(C, x[a_v : a_v + n], tau_ext, ext)
         Cs = F[I[I_ZERO_NN] : I[I_ZERO_NN] + n * n].reshape((n, n)).T  # zeros, F order
     if flexible is not None and implicit is not None:  # integrator="implicit"
         implicit_flexible_step_into(
@@ -415,8 +421,9 @@ def step_tail(k, M, C, g, F, I, R, flexible, symplectic, implicit, set_valued, c
         )
     record_friction_into(rec, tau_f, n)
     if symplectic is not None:
-        symmetric_matvec_into(M, x_new[n : 2 * n], vec(F, I, V_P))
-        held_joints_into(I[I_FKIND], ft, I[I_FLEX] != 0, x_new[n : 2 * n], vec(F, I, V_HELD))
+        v_new = x_new[a_v : a_v + n]
+        symmetric_matvec_into(M, v_new, vec(F, I, V_P))
+        held_joints_into(I[I_FKIND], ft, I[I_FLEX] != 0, v_new, vec(F, I, V_HELD))
         kick = vec(F, I, V_TAU_F_KICK)
         for i in range(n):
             kick[i] = tau_f[i]
@@ -460,9 +467,11 @@ def step_drift(p):
     n, x, x_new = state_views(F, I)
     work = work_view(F, I)
     A = F[I[I_DRIFT_NN] : I[I_DRIFT_NN] + n * n].reshape((n, n))
+    a_q = rigid_state_layout(n)[0]
     done = drift_iteration_into(
-        M, vec(F, I, V_P), x[0:n], F[0], x_new[0:n], vec(F, I, V_V_NEW), vec(F, I, V_ZERO),
-        work[6 : 6 + n, :n], DRIFT_TOL, vec(F, I, V_HELD), A, vec(F, I, V_DRIFT_RHS),
+        M, vec(F, I, V_P), x[a_q : a_q + n], F[0], x_new[a_q : a_q + n], vec(F, I, V_V_NEW),
+        vec(F, I, V_ZERO), work[6 : 6 + n, :n], DRIFT_TOL, vec(F, I, V_HELD), A,
+        vec(F, I, V_DRIFT_RHS),
     )  # fmt: skip
     return 1 if done else 0
 
@@ -488,7 +497,8 @@ def step_finish(p):
     """After the drift: q̇⁺ = (q⁺ − q)/h, then :func:`step_commit`."""
     M, C, g, F, I, R = step_buffers(p)
     n, x, x_new = state_views(F, I)
-    drift_finish_into(x[0:n], x_new[0:n], F[0], x_new[n : 2 * n])
+    a_q, a_v, _ = rigid_state_layout(n)  # q and q̇ lead the flexible state too
+    drift_finish_into(x[a_q : a_q + n], x_new[a_q : a_q + n], F[0], x_new[a_v : a_v + n])
     return step_commit(F, I)
 
 
@@ -919,11 +929,12 @@ class CompiledRun:
         x = self.x
         x[:] = x0
         model, data = arm.model, arm.data
-        pin.crba(model, data, x[0:n])
+        a_q = rigid_state_layout(n)[0]  # q leads both plants' states
+        pin.crba(model, data, x[a_q : a_q + n])
         # the terms at the measured state go to a Data of their own (with sensors)
         self.meas_data = dm = model.createData() if self.sensing is not None else data
         if dm is not data:
-            pin.crba(model, dm, x[0:n])
+            pin.crba(model, dm, x[a_q : a_q + n])
         # data.M/C/g are views of Pinocchio's own buffers: the three calls write them.
         P = self.address_table(data, dm)
         p = int(P.ctypes.data)
@@ -938,14 +949,16 @@ class CompiledRun:
 
     def _loop(self, p, P, x, arm, bar):
         n = self.n
-        q, v = x[0:n], x[n : 2 * n]
+        a_q, a_v, _ = rigid_state_layout(n)  # q, q̇ lead both plants' states
+        q, v = x[a_q : a_q + n], x[a_v : a_v + n]
         model, data, dm = arm.model, arm.data, self.meas_data
         crba, coriolis = pin.crba, pin.computeCoriolisMatrix
         gravity = pin.computeGeneralizedGravity
         sensed = self.sensing is not None  # the kernel of step k senses step k + 1
         if sensed:
             a = self.blocks["smeas"][0]
-            qm, vm = self.F[a : a + n], self.F[a + n : a + 2 * n]
+            s_q, s_v = signal_layout(n)[:2]
+            qm, vm = self.F[a + s_q : a + s_q + n], self.F[a + s_v : a + s_v + n]
             step_sense(0, p)
         pre, need = self.loads.driver(lambda where: self._check_addresses(data, P, where))
         loads, l = step_loads, self.loads.l  # τ_ext after the terms (it reads data.J)
@@ -1241,11 +1254,13 @@ class CompiledLoads:
     def __init__(self, loads, arm, dt, n_steps, tau_ext, x):
         self.loads, self.arm, self.dt = tuple(loads), arm, dt
         n = arm.nv
-        self.q = x[0:n]
+        a_q, a_v, _ = rigid_state_layout(n)  # q, q̇ lead both plants' states
+        self.q = x[a_q : a_q + n]
         tau_ext[:] = 0.0
         self.own_jacobians = False
         if any(type(load) is PointForce for load in self.loads):
-            self.own_jacobians = not _terms_leave_jacobians(arm, x[0:n], x[n : 2 * n])
+            v = x[a_v : a_v + n]
+            self.own_jacobians = not _terms_leave_jacobians(arm, self.q, v)
         self.data = arm.model.createData() if self.own_jacobians else arm.data
         parts, self.python, self.joints = [], [], []
         size = 0

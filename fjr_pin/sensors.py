@@ -35,6 +35,13 @@ def measured_signals(flexible: bool) -> tuple[str, ...]:
 
 
 @register_jitable
+def signal_layout(n):
+    """Offsets of q, q̇, θ, θ̇, τ_j in a stacked signal vector (:data:`SIGNALS` order, n
+    each; a rigid plant's vector holds the first two), and the flexible vector's size."""
+    return 0, n, 2 * n, 3 * n, 4 * n, 5 * n
+
+
+@register_jitable
 def sensor_par_layout(n_signals, n):
     """Offsets of the sensor kernel's parameter vector par, and its size.
 
