@@ -52,13 +52,19 @@ class Integrator:
     step_limit : float or None
         ω_max·h above which the scheme is unstable (explicit spring), for the
         divergence message; None for schemes without such a limit.
+    stiff_stable : bool
+        True for a scheme that is stable for the joint springs at any step
+        (A-stable, ``"implicit"``): its divergence message blames the closed loop.
     """
 
     advance: Callable
     step_limit: float | None = None
+    stiff_stable: bool = False
 
 
-def fixed_step(step: Callable, *, step_limit: float | None = None) -> Integrator:
+def fixed_step(
+    step: Callable, *, step_limit: float | None = None, stiff_stable: bool = False
+) -> Integrator:
     """An :class:`Integrator` from a plant step, ``substeps`` of h = dt/substeps a period.
 
     ``step(plant, x, tau_m, tau_ext, terms, h) -> (x_new, out)`` with ``out.tau_f``
@@ -77,7 +83,7 @@ def fixed_step(step: Callable, *, step_limit: float | None = None) -> Integrator
             tau_f += out.tau_f
         return x, tau_f / spec.substeps
 
-    return Integrator(advance, step_limit)
+    return Integrator(advance, step_limit, stiff_stable)
 
 
 def semi_implicit_step(plant, x, tau_m, tau_ext, terms, h):
@@ -147,21 +153,25 @@ def _solve_ivp(method: str) -> Integrator:
 
 #: Integration schemes by name (add one: ``METHODS["name"] = fixed_step(my_step)``).
 #:
-#: * ``"semi-implicit"`` (alias ``"fast"``, the default): the plant's semi-implicit
-#:   step, :meth:`Plant.fast_step` (stable at 1 ms for stiff joints and LuGre
-#:   σ0 = 1e5; compiled; first order, a small energy drift in free undamped motion);
+#: * ``"implicit"`` (the default): the joint spring, damping and LuGre bristle
+#:   trapezoidal, M, C, g extrapolated (CNAB2, :mod:`fjr_pin.implicit`): second order,
+#:   A-stable, so no ω_max·h < 2 limit and no substeps on any arm at 1 ms; compiled,
+#:   about the semi-implicit step's cost. On a rigid plant (no spring) it is the
+#:   semi-implicit step;
+#: * ``"semi-implicit"`` (alias ``"fast"``, the default before ``"implicit"``): the
+#:   plant's semi-implicit step, :meth:`Plant.fast_step` (friction implicit, the spring
+#:   explicit: stable while ω_max·h < 2, light wrists on stiff joints need substeps;
+#:   compiled; first order, a small energy drift in free undamped motion);
 #: * ``"symplectic"``: the momentum-form symplectic Euler step (no energy drift;
-#:   compiled too, ~4-5 extra CRBA calls a step for the implicit drift, ≈ 2x);
-#: * ``"implicit"``: the joint spring, damping and LuGre bristle trapezoidal, M, C, g
-#:   extrapolated (second order, A-stable: no ω_max·h < 2 limit; compiled, about the
-#:   semi-implicit step's cost; :mod:`fjr_pin.implicit`);
+#:   compiled too, ~4-5 extra CRBA calls a step for the implicit drift, ≈ 2x; the
+#:   same ω_max·h < 2 limit);
 #: * ``"rk4"``: classical Runge–Kutta, ``substeps`` a period (stiff friction needs many);
 #: * ``"radau"``/``"bdf"``: ``scipy.integrate.solve_ivp`` over each period with the
 #:   analytic Jacobian — the accuracy reference.
 METHODS: dict[str, Integrator] = {
     "semi-implicit": fixed_step(semi_implicit_step, step_limit=2.0),
     "symplectic": fixed_step(symplectic_step, step_limit=2.0),
-    "implicit": fixed_step(implicit_step),
+    "implicit": fixed_step(implicit_step, stiff_stable=True),
     "rk4": Integrator(_rk4_advance),
     "radau": _solve_ivp("Radau"),
     "bdf": _solve_ivp("BDF"),
@@ -170,6 +180,8 @@ METHODS: dict[str, Integrator] = {
 ALIASES = {"fast": "semi-implicit"}
 #: Every integrator name :func:`simulate` accepts.
 INTEGRATORS = ("semi-implicit", "fast", "symplectic", "implicit", "rk4", "radau", "bdf")
+#: The integrator :func:`simulate` uses when none is given.
+DEFAULT_INTEGRATOR = "implicit"
 
 
 def integrator_name(name) -> str:
@@ -225,7 +237,7 @@ def simulate(
     plant, controller, t_final: float, dt: float = 1e-3, *,
     q0=None, dq0=None, theta0=None, dtheta0=None, z0=None,
     observers: Sequence = (), loads: Sequence = (), sensors: Sensors | None = None,
-    integrator: str = "semi-implicit", substeps: int = 1, rtol: float = 1e-9,
+    integrator: str = DEFAULT_INTEGRATOR, substeps: int = 1, rtol: float = 1e-9,
     atol: float = 1e-11, max_velocity: float = 1e3, torque_limit=None,
     progress: bool = False, compiled="auto",
 ) -> SimResult:  # fmt: skip
@@ -252,11 +264,14 @@ def simulate(
         Noise, quantisation, bias and delay; default ideal (measurements = true
         state). The noise of the whole run is drawn up front from the seed.
     integrator : {"semi-implicit", "fast", "symplectic", "implicit", "rk4", "radau", "bdf"}
-        A name of :data:`METHODS` (described there); ``"fast"`` is the former name of
-        ``"semi-implicit"``, the compiled default. ``"radau"``/``"bdf"`` (tolerances
-        ``rtol``/``atol``) are the accuracy reference.
+        A name of :data:`METHODS` (described there). The default ``"implicit"``
+        (CNAB2, compiled) has no ω_max·h limit: it needs no substeps on any arm.
+        ``"semi-implicit"`` (former name ``"fast"``, the default before) and
+        ``"symplectic"`` need ω_max·h < 2 (substeps on light, stiff wrists).
+        ``"radau"``/``"bdf"`` (tolerances ``rtol``/``atol``) are the accuracy reference.
     substeps : int
-        Integrator steps per control period (semi-implicit, symplectic, rk4).
+        Integrator steps per control period (every fixed-step scheme and rk4); the
+        compiled loop runs substeps = 1 only. ``"implicit"`` needs none (1).
     max_velocity : float
         A |velocity| above this [rad/s] counts as divergence.
     torque_limit : float or array_like, optional
@@ -294,7 +309,7 @@ def simulate(
 
 def run_spec(
     plant, controller, t_final, dt, *, observers=(), loads=(), sensors=None,
-    integrator="semi-implicit", substeps=1, rtol=1e-9, atol=1e-11, max_velocity=1e3,
+    integrator=DEFAULT_INTEGRATOR, substeps=1, rtol=1e-9, atol=1e-11, max_velocity=1e3,
     torque_limit=None, progress=False, compiled="auto",
 ) -> RunSpec:  # fmt: skip
     """Check :func:`simulate`'s arguments once; the :class:`RunSpec` of the run."""
@@ -620,7 +635,13 @@ def _first_bad_entry(plant, x, max_velocity):
 
 
 def _divergence_cause(spec: RunSpec, x_old) -> str:
-    """The likely cause, for a scheme with a step-size limit (ω_max·h)."""
+    """The likely cause, for a scheme with a step-size limit (ω_max·h) or none."""
+    if spec.method.stiff_stable and spec.plant.flexible:
+        return (
+            f" The {spec.integrator!r} scheme has no omega_max*h limit for the joint "
+            "springs, so the closed loop itself is probably unstable: check the "
+            "controller and observer gains and the loads."
+        )
     if spec.method.step_limit is None:
         return ""
     try:

@@ -433,7 +433,10 @@ def substep_advice(arm, q, omega: float, h: float) -> str:
         f"(omega_max = {omega:.0f} rad/s, h = {h:g} s; the semi-implicit scheme needs < 2)."
     )
     if need <= MAX_SENSIBLE_SUBSTEPS:
-        return head + f" Fix: substeps={need} or more, a smaller dt, or integrator='radau'."
+        return head + (
+            f" Fix: substeps={need} or more, a smaller dt, or integrator='implicit' (the "
+            "default, A-stable: no omega_max*h limit)."
+        )
     try:
         import pinocchio as pin
 

@@ -192,7 +192,8 @@ def check_stage(plant, x, t: float, where: str) -> None:
             raise DivergenceError(
                 f"simulation diverged at t = {t:.4f} s {where}: signal {signal} of joint "
                 f"{names[i % len(names)]!r} = {seg[i]:.4g}. Fix: a smaller step (more "
-                "substeps, a smaller dt) or integrator='fast'/'radau' for stiff friction.",
+                "substeps, a smaller dt) or integrator='implicit'/'radau' for stiff joints and "
+                "friction.",
                 time=float(t),
                 signal=signal,
             )

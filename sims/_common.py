@@ -14,6 +14,7 @@ from fjr_pin.controllers import (  # noqa: F401 (eq. 22 theory, re-exported for 
     motor_pd_stability_margin,
 )
 from fjr_pin.scenarios import ScenarioOutput, json_safe, write_run  # noqa: F401 (re-exported)
+from fjr_pin.simulation import DEFAULT_INTEGRATOR, METHODS, integrator_name
 from fjr_pin.urdf_checks import MAX_SENSIBLE_SUBSTEPS
 from fjr_pin.validation import joint_vector, positive_scalar
 
@@ -103,13 +104,20 @@ def settling_time(result: SimResult, q_des, tol: float) -> float:
     return round_sig(result.t[last + 1]) if last + 1 < len(result.t) else float("inf")
 
 
-def stable_substeps(plant, x0, dt: float, limit: float = 1.5) -> int:
-    """Fast-integrator substeps per control period so that ω_max·h <= ``limit`` (< 2).
+def stable_substeps(
+    plant, x0, dt: float, limit: float = 1.5, integrator: str = DEFAULT_INTEGRATOR
+) -> int:
+    """Substeps per control period that ``integrator`` needs to be stable at ``dt``.
 
-    ω_max is the plant's highest natural frequency at the state ``x0``
-    (:meth:`max_frequency`: the joint springs, motor inertias and LuGre bristles);
-    small robots with stiff joints need more than one substep at 1 ms.
+    1 for a scheme without an ω_max·h limit (the default ``"implicit"``, A-stable;
+    rk4/radau/bdf, whose substeps or tolerances are the caller's choice). For
+    ``"semi-implicit"``/``"symplectic"`` (explicit spring, stable while ω_max·h < 2):
+    enough that ω_max·h <= ``limit``, ω_max the plant's highest natural frequency at
+    the state ``x0`` (:meth:`max_frequency`: the joint springs, motor inertias and
+    LuGre bristles); small robots with stiff joints need more than one at 1 ms.
     """
+    if METHODS[integrator_name(integrator)].step_limit is None:
+        return 1
     omega = float(plant.max_frequency(x0))
     n = max(1, int(np.ceil(omega * positive_scalar(dt, "dt", "s") / limit)))
     if n > MAX_SENSIBLE_SUBSTEPS:  # a run that would take hours: say why instead
@@ -118,7 +126,7 @@ def stable_substeps(plant, x0, dt: float, limit: float = 1.5) -> int:
 
         q0 = plant.positions(np.asarray(x0, dtype=float))[0]
         raise ModelError(
-            f"robot {plant.arm.name!r}: the fast integrator would need {n} substeps per "
+            f"robot {plant.arm.name!r}: the {integrator!r} integrator would need {n} substeps per "
             f"control period.{substep_advice(plant.arm, q0, omega, dt)}"
         )
     return n

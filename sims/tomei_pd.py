@@ -154,7 +154,8 @@ def _build(robot, t_final, stiffness, motor_inertia, damping, kp, kd, offset, dt
     if not given(t_final):
         t_final = nice_duration(1.5 * t_settle, 2.0, 30.0)
     plant = fp.FlexibleJointPlant(arm, fp.FlexibleJoints(K, B, D))
-    # light links on stiff springs (e.g. the double pendulum) need fast-integrator substeps
+    # 1 with the default implicit integrator; the semi-implicit one needs substeps on light
+    # links with stiff springs (e.g. the double pendulum)
     substeps = stable_substeps(plant, plant.initial_state(q0=q0), dt)
     # K as the plant holds it (one value per joint) from here on
     return _Setup(arm, q0, q_des, plant.K, B, D, kp, kd, how, poles, t_settle, t_final, plant,

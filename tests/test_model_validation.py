@@ -274,13 +274,18 @@ def test_limits_pinocchio_built_match_the_file():
 
 def test_divergence_of_a_far_too_stiff_joint_gives_no_absurd_substeps():
     """K = 1e12 N·m/rad on the 2R arm: ω_max ≈ sqrt(K (1/M_eff + 1/B)) ≈ 3.4e6 rad/s, so
-    ω_max·h ≈ 3.4e3 at 1 ms; ~2300 substeps is no advice, the message says why."""
+    ω_max·h ≈ 3.4e3 at 1 ms; the semi-implicit scheme (explicit spring) diverges and
+    ~2300 substeps is no advice, the message says why. (The A-stable default does not
+    diverge here.)"""
     from fjr_pin import DivergenceError, FlexibleJointPlant, FlexibleJoints, MotorPD, simulate
 
     arm = RobotArm.from_name("planar_2r")
     plant = FlexibleJointPlant(arm, FlexibleJoints(1e12, 0.5))
     with pytest.raises(DivergenceError) as info:
-        simulate(plant, MotorPD(50, 5, [0.2, 0.0]), 0.01, theta0=[1e-3, 0.0], compiled=False)
+        simulate(
+            plant, MotorPD(50, 5, [0.2, 0.0]), 0.01, theta0=[1e-3, 0.0], compiled=False,
+            integrator="semi-implicit",
+        )  # fmt: skip
     msg = str(info.value)
     assert "singular or far too stiff" in msg and "substeps=" not in msg
     assert "joint 'joint2' (link 'link2')" in msg
@@ -301,8 +306,9 @@ def test_the_panda_link_that_urdfdom_would_make_massless_is_named(tmp_path):
 
 
 def test_scenario_substeps_are_never_absurd():
-    """sims' stable_substeps: ceil(ω_max·dt/1.5) up to 1000, else a ModelError that says
-    the model is singular or too stiff (K = 1e12 on the 2R arm: ω_max·dt ≈ 3.4e3)."""
+    """sims' stable_substeps for the semi-implicit scheme (explicit spring): ceil(ω_max·dt/1.5)
+    up to 1000, else a ModelError that says the model is singular or too stiff (K = 1e12
+    on the 2R arm: ω_max·dt ≈ 3.4e3). The default "implicit" (A-stable) needs none."""
     from fjr_pin import FlexibleJointPlant, FlexibleJoints
     from sims._common import stable_substeps
 
@@ -310,7 +316,9 @@ def test_scenario_substeps_are_never_absurd():
     ok = FlexibleJointPlant(arm, FlexibleJoints(1e4, 0.5))
     x0 = ok.initial_state()
     omega = ok.max_frequency(x0)
-    assert stable_substeps(ok, x0, 1e-3) == max(1, int(np.ceil(omega * 1e-3 / 1.5)))
+    need = max(1, int(np.ceil(omega * 1e-3 / 1.5)))
+    assert stable_substeps(ok, x0, 1e-3, integrator="semi-implicit") == need
+    assert stable_substeps(ok, x0, 1e-3) == 1
     stiff = FlexibleJointPlant(arm, FlexibleJoints(1e12, 0.5))
     with pytest.raises(ModelError, match="singular or far too stiff.*joint 'joint2'"):
-        stable_substeps(stiff, stiff.initial_state(), 1e-3)
+        stable_substeps(stiff, stiff.initial_state(), 1e-3, integrator="semi-implicit")

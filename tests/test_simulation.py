@@ -200,14 +200,15 @@ def test_zero_order_hold_on_a_free_joint(free_pendulum, integrator):
 
 # ---------------------------------------------------------------------- divergence
 def test_too_stiff_joint_raises_divergence_error(panda):
-    """K = 1e7 on the panda: ω_max ≈ 4e4 rad/s, ω_max·h ≈ 40 at 1 ms: the fast scheme
-    blows up; the loop stops with a DivergenceError (not NaNs, no numpy warnings)
-    that names the time, the signal and the cause (ω_max·h) with the fix."""
+    """K = 1e7 on the panda: ω_max ≈ 4e4 rad/s, ω_max·h ≈ 40 at 1 ms: the semi-implicit
+    scheme (explicit spring) blows up; the loop stops with a DivergenceError (not NaNs,
+    no numpy warnings) that names the time, the signal and the cause (ω_max·h) with
+    the fix."""
     plant = FlexibleJointPlant(panda, FlexibleJoints(1e7, B_PANDA))
     x0 = plant.initial_state(QC)
     assert plant.max_frequency(x0) * 1e-3 > 2.0  # theory: beyond the stability limit
     with np.errstate(all="raise"), pytest.raises(DivergenceError) as info:
-        fp.simulate(plant, fp.MotorPD(100.0, 10.0, QC), 1.0, q0=QC)
+        fp.simulate(plant, fp.MotorPD(100.0, 10.0, QC), 1.0, q0=QC, integrator="semi-implicit")
     err = info.value
     assert 0.0 < err.time <= 1.0
     assert err.signal in ("q", "dq", "theta", "theta_dot", "z")
@@ -218,12 +219,20 @@ def test_too_stiff_joint_raises_divergence_error(panda):
     assert "substeps" in msg  # the fix
 
 
-def test_unstable_closed_loop_is_not_blamed_on_the_step(free_pendulum):
-    """An unstable controller within ω·h < 2: the error says so instead of blaming h."""
+@pytest.mark.parametrize(
+    ("integrator", "says"),
+    [("semi-implicit", "within the scheme's limit"), ("implicit", "no omega_max*h limit")],
+)
+def test_unstable_closed_loop_is_not_blamed_on_the_step(free_pendulum, integrator, says):
+    """An unstable controller within ω·h < 2 (semi-implicit), or under the A-stable
+    default: the error blames the closed loop instead of h."""
     plant = FlexibleJointPlant(free_pendulum, FlexibleJoints(1e3, 0.5))
     with pytest.raises(DivergenceError) as info:
-        fp.simulate(plant, PositiveFeedback(200.0), 20.0, q0=[0.01], dq0=[0.1])
-    assert "within the scheme's limit" in str(info.value)
+        fp.simulate(
+            plant, PositiveFeedback(200.0), 20.0, q0=[0.01], dq0=[0.1], integrator=integrator
+        )
+    assert says in str(info.value)
+    assert "closed loop itself is probably unstable" in str(info.value)
 
 
 def test_non_finite_command_raises_divergence_error(free_pendulum):
@@ -304,7 +313,9 @@ def test_result_shapes_and_meta(rich_result):
     r = rich_result
     assert len(r.t) == 51 and r.q.shape == (51, 1) and r["echo.count"].shape == (51,)
     np.testing.assert_allclose(r["echo.count"], np.arange(1, 52))
-    assert r.meta["dt"] == 1e-3 and r.meta["integrator"] == "semi-implicit"
+    # the default integrator, which needs no substeps
+    assert r.meta["dt"] == 1e-3 and r.meta["integrator"] == "implicit"
+    assert r.meta["substeps"] == 1
     assert r.meta["observers"] == ["echo"] and r.meta["plant"] == "FlexibleJointPlant"
     with pytest.raises(AttributeError, match="no signal"):
         _ = r.not_a_signal
