@@ -56,9 +56,17 @@ def test_force_on_link_k_is_detected_and_isolated(panda, flex_panda, k):
     # Link k is moved by joint index k − 1; the joints after it (indices >= k) feel
     # nothing: J_c has zero columns there, and so has the residual.
     assert np.all(res.tau_ext[:, k:] == 0.0)
-    # Only the O(h) term of the euler form from the slight motion remains (measured
-    # <= 1.5e-4 N·m, vs contact torques of 1-9 N·m).
-    assert np.abs(r[:, k:]).max(initial=0.0) < 0.01 * THRESH
+    # Only the O(h) error of the euler form remains there: it holds the JTS sample
+    # τ_j,k over the step, where the (default, second-order) implicit plant, like the
+    # continuous one, is driven by the step's mean, (τ_j,k + τ_j,k+1)/2 with D = 0: a lag
+    # of h/2, so |r_i| <= max |τ_j,k+1 − τ_j,k|/2 (the LPF has unit gain), plus the
+    # rectangle rule on Cᵀq̇ − g (<= 1.5e-4 N·m, measured with the semi-implicit plant,
+    # which uses the sample itself: there it was <= 1.5e-4 N·m in all). Measured
+    # 5e-3-4.7e-2 N·m (links 2-7), vs contact torques of 1-9 N·m: a quarter of the
+    # threshold at most, so the isolation holds (checked below).
+    lag = 0.5 * np.abs(np.diff(res.tau_j[:, k:], axis=0)).max(initial=0.0)
+    assert np.abs(r[:, k:]).max(initial=0.0) <= lag + 1e-3
+    assert np.abs(r[:, k:]).max(initial=0.0) < 0.25 * THRESH
     # One event, on the right link, still open at the end.
     (ev,) = cd.events
     assert ev.link == link and ev.isolated_joint == k - 1

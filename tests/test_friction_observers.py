@@ -5,6 +5,13 @@ interval (recorded by the loop). Because it is held over [t_k, t_{k+1}] in the f
 scheme's discrete sense, a continuous filter H(s) driven by it is, at the samples, the
 zero-order-hold discretisation of H (scipy's ``cont2discrete``), an independent
 derivation of what the observer should output.
+
+These exact discrete relations hold for the semi-implicit plant step (its motor momentum
+balance uses the sampled JTS torque τ_j,k, the one the observer reads), so the runs
+here pass ``integrator=SCHEME`` = "semi-implicit" explicitly. The default "implicit"
+scheme drives the motor with the trapezoidal mean of τ_j over the step, not the
+sample: the observer then sees its own O(h) discretisation error (≈ (h/2) dτ_j/dt),
+as against a continuous plant.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from observers.friction_observers import (
 DT = 1e-3
 B = 0.05  # motor inertia [kg m^2]
 K = 500.0  # joint stiffness [N m/rad]
+SCHEME = "semi-implicit"  # the scheme whose discrete relations these tests check (doc)
 
 
 def _zoh(num, den, x):
@@ -46,7 +54,7 @@ def coulomb_run():
         FirstOrderFrictionObserver(DT, 50.0, B, compensate=False),
         SecondOrderFrictionObserver(DT, 400.0, 8.0, B, compensate=False),
     ]
-    return f.simulate(plant, ctl, 2.0, observers=obs)
+    return f.simulate(plant, ctl, 2.0, observers=obs, integrator=SCHEME)
 
 
 def test_first_order_follows_L_over_s_plus_L(coulomb_run):
@@ -97,7 +105,7 @@ def test_constant_friction_is_estimated_exactly(which):
         if which == "fo1"
         else SecondOrderFrictionObserver(DT, 1000.0, 20.0, B)
     )
-    res = f.simulate(plant, ctl, 1.0, q0=[0.0], dq0=[0.5], observers=[obs])
+    res = f.simulate(plant, ctl, 1.0, q0=[0.0], dq0=[0.5], observers=[obs], integrator=SCHEME)
     # The motor never stops after the start, so the friction is the constant −fc.
     assert np.all(res.dtheta[10:, 0] > 0)
     np.testing.assert_allclose(res.tau_f[200:, 0], -fc, atol=1e-12)
@@ -137,7 +145,7 @@ def test_estimate_is_independent_of_who_compensates():
     ctl = f.MotorPD(20.0, 1.0, f.Sine([0.0], [0.5], 1.0))
     comp = FirstOrderFrictionObserver(DT, 50.0, B, name="comp")
     passive = FirstOrderFrictionObserver(DT, 50.0, B, compensate=False, name="pas")
-    res = f.simulate(plant, ctl, 1.0, observers=[comp, passive])
+    res = f.simulate(plant, ctl, 1.0, observers=[comp, passive], integrator=SCHEME)
     expected = _zoh([50.0], [1.0, 50.0], res.tau_f[:, 0])
     for name in ("comp", "pas"):
         assert np.max(np.abs(res[f"{name}.tau_f_hat"][:, 0] - expected)) < 1e-9
@@ -151,7 +159,7 @@ def test_dead_zone_applies_to_the_compensation_only():
     ctl = f.MotorPD(20.0, 1.0, f.Sine([0.0], [0.5], 1.0))
     width = 0.2
     obs = FirstOrderFrictionObserver(DT, 50.0, B, dead_zone=width)
-    res = f.simulate(plant, ctl, 1.0, observers=[obs])
+    res = f.simulate(plant, ctl, 1.0, observers=[obs], integrator=SCHEME)
     est, comp = res["fo1.tau_f_hat"][:, 0], res["fo1.tau_comp"][:, 0]
     inside = np.abs(est) <= width
     assert inside.any() and (~inside).any()

@@ -56,7 +56,9 @@ def test_explicit_spring_diverges_where_implicit_does_not():
     assert plant.max_frequency(x0) * 1e-3 > 2.5
     ctl = fp.MotorPD(200.0, 10.0, arm.home())
     with pytest.raises(DivergenceError):
-        fp.simulate(plant, ctl, 0.5, 1e-3, q0=arm.home() - 0.2, compiled=False)
+        fp.simulate(
+            plant, ctl, 0.5, 1e-3, q0=arm.home() - 0.2, compiled=False, integrator="semi-implicit"
+        )
 
 
 # ------------------------------------------------------------------ order

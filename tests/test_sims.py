@@ -109,8 +109,12 @@ def test_friction_observer_variants(friction_observer):
     # the slow observer makes a sustained stick-slip cycle ...
     assert slips["fo1_small_L"] >= 3
     assert pp["fo1_small_L"] > 20 * max(pp["fo1_large_L"], pp["fo2"], pp["none"])
-    # ... which the static peak causes: with F_s = F_c the same observer does not cycle
-    assert pp["fo1_small_L_fs_eq_fc"] < pp["fo1_small_L"] / 20
+    # ... which the static peak causes: with F_s = F_c the same observer does not cycle:
+    # at most an isolated creep correction in the second half (the limit-cycle test
+    # below). Not a p-p bound on the last window: a single late creep may fall in it
+    # (Radau at rtol 1e-8 puts it at 8.6 s, p-p 1.9 mrad; the implicit step at 8.0 s,
+    # 2.1 mrad; the semi-implicit step at 7.5 s, just outside, 0.05 mrad).
+    assert slips["fo1_small_L_fs_eq_fc"] < sims.friction_observer.CYCLE_MIN_SLIPS
     # a 2nd-order observer of low bandwidth cycles too: the order is not the cure
     assert slips["fo2_slow"] >= 3
     assert pp["fo2_slow"] > 20 * pp["fo2"]
@@ -200,12 +204,21 @@ def test_friction_observer_notes_follow_the_run_on_the_planar_2r():
 
 @pytest.mark.parametrize("variant", ["fo1_small_L", "fo1_large_L", "dead_zone"])
 def test_friction_observer_estimates_follow_the_truth(variant):
-    """τ̂_f = L/(s + L) τ_f (eq. 29), exact at the samples for the held friction."""
+    """τ̂_f = L/(s + L) τ_f (eq. 29), exact at the samples for the held friction.
+
+    Under the default "implicit" plant (D = 0 here) the motor momentum balance over a
+    step is B Δθ̇ = h (τ_m − τ̄_j + τ_f) with τ̄_j = K(θ̄ − q̄), the mean of the step's two
+    JTS samples (θ and q are trapezoidal), while the observer integrates the held
+    sample τ_j,k: it sees τ_f − (τ_j,k+1 − τ_j,k)/2, exactly, so that is the filter's
+    input (the correction is 0 for the semi-implicit step, which uses the sample)."""
     out = sims.run("friction-observer", t_final=3.0)
     r = out.results[variant]
+    assert r.meta["integrator"] == "implicit" and np.all(np.asarray(out.params["damping"]) == 0)
     L = out.params["l_large" if variant == "fo1_large_L" else "l_small"]
     a = np.exp(-L * out.params["dt"])
-    expected = lfilter([0.0, 1.0 - a], [1.0, -a], r.tau_f[:, 0])
+    seen = r.tau_f[:, 0].copy()
+    seen[:-1] -= 0.5 * np.diff(r.tau_j[:, 0])
+    expected = lfilter([0.0, 1.0 - a], [1.0, -a], seen)
     np.testing.assert_allclose(r["fo.tau_f_hat"][:, 0], expected, atol=1e-9)
 
 
