@@ -38,9 +38,13 @@ held over [t_k, t_{k+1}]):
   is H((1 − z⁻¹)/h)·z⁻¹, H(s) the continuous one (see
   :class:`SecondOrderFrictionObserver`).
 
-With the plant's fast integrator and no spring damping (D = 0) these relations are
-exact; with D > 0 the JTS sample differs from the torque the integrator used by
-D(θ̇_{k+1} − θ̇_k), a small error.
+With the plant's semi-implicit (``"fast"``) integrator and no spring damping (D = 0)
+these relations are exact; with D > 0 the JTS sample differs from the torque the
+integrator used by D(θ̇_{k+1} − θ̇_k), a small error. The default ``"implicit"`` step
+(trapezoidal spring) drives the motor with the mean of the step's two JTS samples
+(D = 0), so the relations hold exactly with τ_{f,k} replaced by
+τ_{f,k} − (τ_{j,k+1} − τ_{j,k})/2: the held sample's h/2 lag, the observer's own O(h)
+error, as against a continuous plant.
 """
 
 from __future__ import annotations
