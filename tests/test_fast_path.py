@@ -183,12 +183,13 @@ def test_unsupported_settings_fall_back(panda):
 
 
 def test_divergence_is_reported_like_the_python_path(panda):
-    """K = 1e7: ω_max·h ≈ 40, the step blows up; both loops raise the same error."""
+    """K = 1e7: ω_max·h ≈ 40, the semi-implicit step (explicit spring) blows up; both
+    loops raise the same error."""
     plant = FlexibleJointPlant(panda, FlexibleJoints(1e7, B_PANDA))
     errors = []
     for compiled in ("auto", False):
         with pytest.raises(DivergenceError) as info:
-            _run(panda, compiled, 0.5, plant=plant, observers=[])
+            _run(panda, compiled, 0.5, plant=plant, observers=[], integrator="semi-implicit")
         errors.append((str(info.value), info.value.time, info.value.signal))
     assert errors[0] == errors[1]
 
