@@ -11,6 +11,12 @@ zero-order-hold input, i.e. scipy's ``cont2discrete(..., "zoh")``):
 * a nominal model with every inertia scaled by (1 + ε) gives r = LPF(ΔM q̈ + ΔC q̇ + Δg)
   = ε LPF(τ_j + τ_ext) (the dynamics are linear in the inertial parameters);
 * with the motor torque (eq. 41) on a plant with friction, r = LPF(τ_f + τ_ext) (eq. 42).
+
+These round-off relations are those of the semi-implicit step (it holds the sampled
+τ_j over the step, as the observer does), so the runs pass ``integrator=SCHEME`` =
+"semi-implicit". The default "implicit" step drives the link with the step's mean
+τ_j: the residual then carries the held sample's h/2 lag, the observer's own O(h)
+error, as against a continuous plant (tests/test_collision.py bounds it).
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from observers.momentum import MomentumObserver
 
 DT = 1e-3
 KO = 50.0
+SCHEME = "semi-implicit"  # the scheme whose discrete relations these tests check (doc)
 Q0 = np.array([0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.8])  # a panda pose away from singularities
 
 
@@ -63,7 +70,7 @@ def moving_run(panda, flex_panda):
         MomentumObserver(panda, DT, KO, discretization="matched", name="ma"),
     ]
     ctl = f.MotorPD(300.0, 30.0, f.Sine(Q0, 0.3, 1.0))
-    return f.simulate(flex_panda, ctl, 1.0, q0=Q0, observers=obs)
+    return f.simulate(flex_panda, ctl, 1.0, q0=Q0, observers=obs, integrator=SCHEME)
 
 
 def test_no_contact_residual_levels(panda, moving_run):
@@ -97,6 +104,7 @@ def test_step_torque_gives_first_order_response(panda, flex_panda, discretizatio
         q0=Q0,
         observers=[mo],
         loads=[f.JointTorque(tau, t_start=t0)],
+        integrator=SCHEME,
     )
     k0 = int(round(t0 / DT))
     t = res.t[:, None]
@@ -119,7 +127,7 @@ def test_uniform_mass_error_gives_predicted_false_residual(panda, flex_panda):
         MomentumObserver(nominal, DT, KO, name="eu"),
     ]
     ctl = f.MotorPD(300.0, 30.0, f.Sine(Q0, 0.2, 1.0))
-    res = f.simulate(flex_panda, ctl, 0.6, q0=Q0, observers=obs)
+    res = f.simulate(flex_panda, ctl, 0.6, q0=Q0, observers=obs, integrator=SCHEME)
     predicted = 0.1 * lpf(
         res.tau_j
     )  # the sample τ_j(t_k) is what the plant holds over [t_k, t_k+1]
@@ -133,7 +141,9 @@ def test_single_link_mass_error_in_a_static_pose(panda, flex_panda):
     """Held still, only gravity differs: r → Δg(q0) = ĝ(q0) − g(q0), with (1 − e^{−K_O t})."""
     nominal = scaled_arm(panda, 1.1, joints={4})  # +10 % on the body of joint 4
     mo = MomentumObserver(nominal, DT, KO)
-    res = f.simulate(flex_panda, f.MotorPD(300.0, 30.0, Q0), 0.3, observers=[mo], q0=Q0)
+    res = f.simulate(
+        flex_panda, f.MotorPD(300.0, 30.0, Q0), 0.3, observers=[mo], q0=Q0, integrator=SCHEME
+    )
     assert np.abs(res.dq).max() < 1e-9  # the equilibrium start holds the arm still
     dg = nominal.gravity_torque(Q0) - panda.gravity_torque(Q0)
     assert np.abs(dg).max() > 0.1 and np.abs(dg[4:]).max() == 0.0  # joints after 4 unaffected
@@ -153,7 +163,15 @@ def test_joint_torque_sensor_keeps_motor_friction_out(panda):
         ),
     ]
     ctl = f.MotorPD(300.0, 30.0, f.Sine(Q0, 0.2, 1.0))
-    res = f.simulate(plant, ctl, 0.5, q0=Q0, observers=obs, loads=[f.JointTorque(tau, t_start=0.2)])
+    res = f.simulate(
+        plant,
+        ctl,
+        0.5,
+        q0=Q0,
+        observers=obs,
+        loads=[f.JointTorque(tau, t_start=0.2)],
+        integrator=SCHEME,
+    )
     assert np.abs(res.tau_f).max() > 1.0
     np.testing.assert_allclose(res["jts.r"], lpf(res.tau_ext), atol=1e-9)
     both = lpf(res.tau_ext + res.tau_f)
@@ -171,13 +189,21 @@ def test_motor_torque_on_rigid_plant_sees_friction(planar_2r):
         MomentumObserver(planar_2r, DT, KO, torque="motor", name="eu"),
     ]
     res = f.simulate(
-        plant, ctl, 1.0, q0=[0.3, -0.5], observers=obs, loads=[f.JointTorque(tau, t_start=0.5)]
+        plant,
+        ctl,
+        1.0,
+        q0=[0.3, -0.5],
+        observers=obs,
+        loads=[f.JointTorque(tau, t_start=0.5)],
+        integrator=SCHEME,
     )
     expected = lpf(res.tau_f + res.tau_ext)
     np.testing.assert_allclose(res["ma.r"], expected, atol=1e-9)
     assert np.abs(res["eu.r"] - expected).max() < 0.02 * np.abs(expected).max()
     with pytest.raises(ParameterError, match="torque='motor'"):
-        f.simulate(plant, ctl, 0.01, observers=[MomentumObserver(planar_2r, DT, KO)])
+        f.simulate(
+            plant, ctl, 0.01, observers=[MomentumObserver(planar_2r, DT, KO)], integrator=SCHEME
+        )
 
 
 @settings(max_examples=15, deadline=None)
@@ -202,6 +228,7 @@ def test_residual_independent_of_initial_momentum(dq0, q0):
         dq0=dq0,
         observers=obs,
         loads=[f.JointTorque(tau)],
+        integrator=SCHEME,
     )
     assert np.all(res["ma.r"][0] == 0.0) and np.all(res["eu.r"][0] == 0.0)
     expected = (1 - np.exp(-KO * res.t[:, None])) * tau
@@ -230,6 +257,7 @@ def test_update_is_idempotent_per_step(panda, flex_panda):
         q0=Q0,
         observers=[mo, Twice()],
         loads=[f.JointTorque(1.0)],
+        integrator=SCHEME,
     )
     expected = (1 - np.exp(-KO * res.t[:, None])) * np.ones(7)
     assert np.abs(res["mo.r"] - expected).max() < 0.01

@@ -30,6 +30,7 @@ B_PANDA = 0.5  # motor inertia [kg*m^2]
 Q0_PANDA = np.array([0.3, -0.5, 0.2, -2.0, 0.1, 1.5, 0.4])
 START_PANDA = dict(q0=Q0_PANDA, theta0=Q0_PANDA + 0.01, dq0=np.full(7, 0.3))
 M_PENDULUM = 0.25  # m l^2 of urdf/pendulum_1dof.urdf [kg*m^2]
+SCHEME = "semi-implicit"  # the fast step, for the tests about it (not the default)
 
 
 # ---------------------------------------------------------------------- helpers
@@ -331,7 +332,7 @@ def test_fast_scheme_energy_drift_is_first_order(panda_fjr):
     """
     slopes = []
     for dt in (1e-3, 5e-4):
-        r = fp.simulate(panda_fjr, Zero(), 10.0, dt, **START_PANDA)
+        r = fp.simulate(panda_fjr, Zero(), 10.0, dt, **START_PANDA, integrator=SCHEME)
         sub = int(round(0.01 / dt))  # the energy every 10 ms is plenty for a trend
         dE = (
             energies(r, panda_fjr)[::sub]
@@ -374,7 +375,7 @@ def test_fast_scheme_energy_rises_only_by_its_oscillation(panda, case):
     bristles = case == "lugre"
     over = []
     for substeps in (1, 4):
-        r = fp.simulate(plant, Zero(), 2.0, substeps=substeps, **START_PANDA)
+        r = fp.simulate(plant, Zero(), 2.0, substeps=substeps, **START_PANDA, integrator=SCHEME)
         E = energies(r, plant, bristles=bristles)
         over.append(max((E - E[0]).max(), 0.0))
         assert over[-1] < 0.05 * motion_energy(r, plant).max()
@@ -581,7 +582,7 @@ def test_fast_step_stability_limit_is_omega_h_2(free_pendulum, wh):
     K = (wh / h) ** 2 / (1 / M_PENDULUM + 1 / B)
     plant = FlexibleJointPlant(free_pendulum, FlexibleJoints(K, B))
     assert plant.max_frequency(np.zeros(4)) * h == pytest.approx(wh, rel=1e-12)
-    kw = dict(q0=[0.0], theta0=[1e-3], dt=h)
+    kw = dict(q0=[0.0], theta0=[1e-3], dt=h, integrator=SCHEME)
     if wh < 2:
         r = fp.simulate(plant, Zero(), 3.0, **kw)
         spring0 = 0.5 * K * 1e-6

@@ -29,11 +29,21 @@ def _observers(arm, thresholds=2.0, release=1.0):
 
 @pytest.fixture(scope="module")
 def contact_run(planar_2r):
-    """A noisy run with a 20 N push on link2's far end (t in [1.0, 1.5) s)."""
+    """A noisy run with a 20 N push on link2's far end (t in [1.0, 1.5) s).
+
+    It starts on the trajectory (q, q̇ of the sine at t = 0): a start off it kicks the
+    stiff springs, and the residual's O(h) error (the h/2 lag of the held τ_j sample)
+    then crosses the thresholds at t ≈ 4 ms — under the default implicit plant and
+    under Radau alike (peak 5.4 N·m); only the semi-implicit step, which holds the same
+    sample, hides it (0.5 N·m)."""
     load = fp.PointForce("link2_tip", (0.0, 0.0, -20.0), t_start=1.0, t_end=1.5)
-    ctl = fp.MotorPD(2000.0, 100.0, fp.Sine([0.3, -0.5], [0.2, 0.2], 0.5))
+    traj = fp.Sine([0.3, -0.5], [0.2, 0.2], 0.5)
+    ctl = fp.MotorPD(2000.0, 100.0, traj)
     obs = _observers(planar_2r)
-    res = fp.simulate(_plant(planar_2r), ctl, 2.5, observers=obs, loads=[load], sensors=NOISE)
+    q0, dq0 = traj(0.0)
+    res = fp.simulate(
+        _plant(planar_2r), ctl, 2.5, q0=q0, dq0=dq0, observers=obs, loads=[load], sensors=NOISE
+    )
     return res, obs
 
 
