@@ -115,7 +115,7 @@ def test_compiled_loads_match_the_python_loop_bit_for_bit(panda, case):
     _assert_equal(fast_r, slow)
 
 
-@pytest.mark.parametrize("integrator", ["symplectic", "implicit"])
+@pytest.mark.parametrize("integrator", ["semi-implicit", "symplectic"])  # the default: implicit
 def test_compiled_loads_with_the_other_compiled_integrators(panda, integrator):
     loads = LOAD_CASES["mixed-overlapping"]
     fast_r = _run(panda, True, loads, t_final=0.09, integrator=integrator)

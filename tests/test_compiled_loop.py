@@ -64,7 +64,7 @@ def test_compiled_sensors_match_the_python_loop_bit_for_bit(panda, case):
     _assert_equal(fast, slow)
 
 
-@pytest.mark.parametrize("integrator", ["symplectic", "implicit"])
+@pytest.mark.parametrize("integrator", ["semi-implicit", "symplectic"])  # the default: implicit
 def test_compiled_sensors_with_the_other_compiled_integrators(panda, integrator):
     sensors = SENSOR_CASES["all"]
     fast = _run(panda, True, sensors, t_final=0.05, integrator=integrator)
