@@ -292,6 +292,7 @@ def simulate_log(
     seed: int = 0,
     kp=None,
     kd=None,
+    integrator: str | None = None,
 ):
     """Run ``trajectory`` on the flexible-joint model and return the :class:`RobotLog`.
 
@@ -312,6 +313,10 @@ def simulate_log(
     kp, kd : float or array_like, optional
         Motor PD gains [N·m/rad, N·m·s/rad]; default a 20 Hz, ζ = 0.7 loop on B, with
         kd at least twice the steepest negative slope of the friction's Stribeck curve.
+    integrator : str, optional
+        :func:`fjr_pin.simulate`'s (default ``"implicit"``: τ_J averaged over the step, like a
+        continuous arm; :func:`fjr_pin.identify`'s B then carries an O(h) bias, up to 2.7 %
+        on the panda; ``"semi-implicit"`` holds the sample, the balance identify fits).
     """
     from .controllers import MotorPD
     from .log import RobotLog, differentiate
@@ -320,9 +325,8 @@ def simulate_log(
 
     plant = FlexibleJointPlant(arm, joints)
     ctl = MotorPD(*_tracking_gains(plant, kp, kd), trajectory)
-    res = simulate(
-        plant, ctl, trajectory.duration, trajectory.dt, q0=trajectory.q[0], compiled="auto"
-    )
+    how = {} if integrator is None else {"integrator": integrator}
+    res = simulate(plant, ctl, trajectory.duration, trajectory.dt, q0=trajectory.q[0], **how)
     noise = DEFAULT_NOISE if noise is None else noise
     rng = np.random.default_rng(seed)
     N, n = res.q.shape
