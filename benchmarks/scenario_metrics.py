@@ -22,12 +22,11 @@ Usage::
     python benchmarks/scenario_metrics.py diff before.json after.json  # two recordings
 
 Run with ``FJR_PIN_CACHE_DIR`` set to a private folder when others share the machine.
-``scenario_metrics_eb7ac07.json`` is the recording of commit eb7ac07: after issue 11's compiled
-loads and F̂ (which changed the collision scenario's contact run at rounding level,
-~1e-15 relative: the point Jacobian now comes from the joint Jacobians and F̂ from a
-Jacobi SVD), before the fourth session's plant/kernel refactors, which must give the
-same bits. Earlier recordings: ca9e700 (identical to this one but for those 29
-rounding-level collision values), 8bdbafd (before issue 14's arm-derived defaults).
+``scenario_metrics_b3a5311.json`` is the recording of commit b3a5311, the fourth session's
+end: ``integrator="implicit"`` the default (187 values moved on purpose against the
+previous recording eb7ac07: the flexible-joint scenarios' metrics, see issue 11's
+closing note; seed-dob and dob-frequency unchanged). The refactors before it (functions
+split under 80 lines, named layouts, kernel variants) gave eb7ac07's bits exactly.
 """
 
 from __future__ import annotations
