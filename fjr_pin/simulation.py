@@ -15,7 +15,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .errors import DivergenceError, ParameterError
 from .implicit import implicit_step
@@ -119,6 +118,8 @@ def _solve_ivp(method: str) -> Integrator:
     """``scipy.integrate.solve_ivp`` over each period with the analytic Jacobian."""
 
     def advance(spec, x, tau_m, tau_ext, terms, t):
+        from scipy.integrate import solve_ivp  # here: ~0.2 s of import a run without it saves
+
         plant = spec.plant
         tau_f = continuous_friction(plant, x)
         try:
