@@ -964,7 +964,6 @@ class CompiledRun:
         loads, l = step_loads, self.loads.l  # τ_ext after the terms (it reads data.J)
         kernel = self._drift_kernel(arm) if self.symplectic else self.kernel
         status = 0
-        t0c = time.perf_counter()
         for k in range(self.n_steps + 1):
             if pre is not None:  # before the terms: a Python load may call Pinocchio
                 pre(k)
@@ -979,8 +978,8 @@ class CompiledRun:
                 loads(k, p, l)
                 if loads is step_loads:  # compiled by now
                     loads = _entry_point(step_loads)
-            if k == 0:  # its wall time is the kernel's compile (or cache load) time
-                status = self._first_call(kernel, p, t0c)
+            if k == 0:  # compiled (or loaded from the cache) by _step_kernel already
+                status = kernel(0, p)
                 if not self.symplectic:
                     kernel = self._entry()  # compiled by now
             else:
@@ -991,21 +990,6 @@ class CompiledRun:
                 break
         self._check_addresses(data, P, "the loop")
         return (status, k) if status else (STATUS_OK, self.n_steps)
-
-    def _first_call(self, kernel, p, t0c) -> int:
-        """The kernel at step 0, with the compiling notice if it takes > 1 s."""
-        notice = None
-        if not getattr(self.kernel, "overloads", True):  # not yet compiled in this process
-            notice = threading.Timer(1.0, _compiling_notice)
-            notice.daemon = True
-            notice.start()
-        try:
-            status = kernel(0, p)
-        finally:
-            if notice is not None:
-                notice.cancel()
-        _COMPILE_SECONDS.setdefault(self.tag, time.perf_counter() - t0c)
-        return status
 
     def _drift_kernel(self, arm):
         """integrator="symplectic": the kick (the step kernel), then the drift's fixed
