@@ -11,7 +11,9 @@ The residual r ≈ K_O/(s + K_O) τ_ext of a :class:`~observers.momentum.Momentu
   threshold, or over its release (lower) threshold once the contact has started —
   during the event's onset window (from detection until ‖r‖ starts to decay: a
   release transient on a distal joint does not re-isolate), and carrying at least
-  :data:`ISOLATION_RATIO` of the window's largest residual;
+  :data:`ISOLATION_RATIO` of the window's largest residual or a residual that keeps
+  its sign over the window (:data:`CONSISTENCY`: a held contact's torque does, the
+  springs' ringing does not);
 * **identification**: at a known contact point on a known link, F̂ = argmin
   ‖J_cᵀ F − r‖ (least squares with the 3×nv point Jacobian); the force is determined
   when J_c has rank 3, and its accuracy degrades with the condition number
@@ -65,6 +67,9 @@ __all__ = [
     "ONSET_WINDOW",
     "ISOLATION_RATIO",
     "DECAY",
+    "CONSISTENCY",
+    "SMOOTHING_S",
+    "RELEASE_S",
 ]
 
 
@@ -396,44 +401,93 @@ class ThresholdLogic:
 ONSET_WINDOW = None
 
 
-#: The onset window ends when ‖r‖ falls under this share of its running maximum:
-#: the residual has begun to decay (the force is released or the impact is over).
+#: The onset window ends when the (smoothed) residual's component along the direction
+#: of its largest norm over the last :data:`RELEASE_S` falls under this share of that
+#: norm: the residual decays as a release makes it decay
+#: (e^{-K_O t}: to 0.8 in 4.5 ms at K_O = 50/s), not as a moving arm's J_cᵀF varies
+#: during a held contact (by tens of per cent, over a motion's period): against the
+#: maximum since detection, `campaign collision --runs 200 --seed 1` cut windows early
+#: and left the contact's own joint (a slow crosser) out.
 DECAY = 0.8
+
+#: The span [s] of the recent maximum the decay is measured against.
+RELEASE_S = 0.03
+
+#: Width of the centred moving average of r that :func:`onset_end` compares [s].
+#: Unsmoothed, sensor noise alone made ‖r‖ drop 20 % between two samples right after
+#: a detection (‖r‖ near the threshold): 1-sample windows in that campaign. Centred,
+#: so the release is seen without a lag (events are decided once they end).
+SMOOTHING_S = 0.005
+
+
+def _centred_mean(x: np.ndarray, w: int) -> np.ndarray:
+    """Centred moving mean of the rows of ``x`` over ``w`` samples (shorter at the ends)."""
+    n = x.shape[0]
+    c = np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)])
+    k = np.arange(n)
+    lo, hi = np.maximum(0, k - w // 2), np.minimum(n, k + w // 2 + 1)
+    return (c[hi] - c[lo]) / (hi - lo).reshape(-1, *([1] * (x.ndim - 1)))
 
 
 def onset_end(t, r, onset: float | None = None) -> int:
-    """Number of rows of an event's onset window: from its first sample while ‖r‖
-    stays above :data:`DECAY` of its running maximum (the contact's rise and hold;
-    once the residual decays — a release — later samples, and the transients of a
-    release, do not count), within ``onset`` seconds [s] of the first sample when
+    """Number of rows of an event's onset window: from its first sample until the
+    residual (smoothed over :data:`SMOOTHING_S`) has decayed along the direction it
+    had at its largest over the last :data:`RELEASE_S` — its component there under
+    :data:`DECAY` of that largest norm (the contact's rise and hold; once the residual
+    decays — a release — later samples, and the transients of a release on other
+    joints, do not count) — within ``onset`` seconds [s] of the first sample when
     given."""
     t = np.asarray(t, dtype=float)
     if t.size == 0:
         return 0
     within = t.size if onset is None else int(np.searchsorted(t, t[0] + onset, side="right"))
-    norm = np.linalg.norm(np.asarray(r)[: max(within, 1)], axis=1)
-    decayed = np.flatnonzero(norm < DECAY * np.maximum.accumulate(norm))
+    r = np.asarray(r, dtype=float)[: max(within, 1)]
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
+    width = (lambda s: max(1, int(round(s / dt)))) if dt > 0 else (lambda s: 1)
+    sm = _centred_mean(r, width(SMOOTHING_S))
+    norm = np.linalg.norm(sm, axis=1)
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    w = width(RELEASE_S)
+    padded = np.r_[np.full(w - 1, -1.0), norm]
+    ref = np.arange(norm.size) - (w - 1) + sliding_window_view(padded, w).argmax(axis=1)
+    big = norm[ref]
+    along = np.einsum("ij,ij->i", sm, sm[ref]) / np.where(big > 0, big, 1.0)
+    decayed = np.flatnonzero(along < DECAY * big)
     return max(1, int(decayed[0]) if decayed.size else norm.size)
 
 
 #: Share of the event's largest |r_i| under which a joint is not counted in contact
-#: even above its threshold: the residual's error grows with the load (the O(h) error
-#: of the held τ_j sample, model error), so a joint with no external torque carries a
-#: small multiple of the contact; on the panda with a force on link 5, joints 6 and 7
-#: carry 0.5 % and 0.1 % of joint 3's residual, and a contact that joint 5 barely
-#: feels (issue 20) 17 %.
+#: even above its threshold — unless its residual keeps its sign (below): the
+#: residual's error grows with the load (the O(h) error of the held τ_j sample, model
+#: error), so a joint with no external torque carries a small multiple of the contact;
+#: on the panda with a force on link 5, joints 6 and 7 carry 0.5 % and 0.1 % of joint
+#: 3's residual, and a contact that joint 5 barely feels (issue 20) 17 %.
 ISOLATION_RATIO = 0.02
+
+#: A joint under :data:`ISOLATION_RATIO` still counts in contact when its residual
+#: keeps its sign over the window: abs(mean r_i) >= this share of max abs(r_i). A
+#: contact's torque on its own joint is sustained (it has one sign while the force
+#: holds), the load-proportional error above is a ringing of the joint springs (it
+#: alternates). A lever of a few mm about the last joints gives them 1-2 % of the
+#: proximal residual: 7 of 91 isolable contacts of `campaign collision --runs 200
+#: --seed 1` were isolated one link too far in by the ratio alone, none with this.
+CONSISTENCY = 0.3
 
 
 def contact_joints(over, r) -> np.ndarray:
     """The joints in contact over an onset window: over a threshold (``over``, rows x
-    joints) at some sample, and with a peak |r_i| of at least ISOLATION_RATIO of the
-    window's largest; sorted indices."""
+    joints) at some sample, and either with a peak |r_i| of at least
+    :data:`ISOLATION_RATIO` of the window's largest or with a residual that keeps its
+    sign (:data:`CONSISTENCY`); sorted indices."""
     over = np.asarray(over, dtype=bool)
     if over.shape[0] == 0:
         return np.zeros(0, dtype=np.int64)
-    peak = np.abs(np.asarray(r)).max(axis=0)
-    return np.flatnonzero(over.any(axis=0) & (peak >= ISOLATION_RATIO * peak.max()))
+    r = np.asarray(r, dtype=float)
+    peak = np.abs(r).max(axis=0)
+    large = peak >= ISOLATION_RATIO * peak.max()
+    steady = np.abs(r.mean(axis=0)) >= CONSISTENCY * peak
+    return np.flatnonzero(over.any(axis=0) & (large | steady))
 
 
 class _EventRecorder:

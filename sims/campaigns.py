@@ -61,6 +61,15 @@ noise around a threshold is one alarm, not one per sample. The
 identified force F̂ = (J_cᵀ)⁺ r̄ (mean residual over the settled contact of a step or
 ramp, at the known contact point) gives the force error.
 
+Counted apart. A threshold set on the noise floor cannot see what stays under it: each
+run also records, from the noise-free residual K_O/(s + K_O) τ_ext of its true
+external torque (:func:`ideal_statistics`), whether the contact crosses some
+threshold within the detection window (*detectable*) and whether it crosses the
+threshold of its own joint at all (*isolable*: otherwise every threshold rule sees a
+contact on a link further in). summary.json gives ``detectable_share``,
+``detection_rate_detectable``, ``isolable_share`` and ``isolation_accuracy_isolable``
+beside the plain rates.
+
 Outputs of :func:`campaign` in ``out``: ``runs.parquet`` (one row per run and variant),
 ``summary.json`` (metrics per variant under ``variants``, the link-side ones at the
 top level), ``roc.png``, ``delay_hist.png``, ``isolation.png``, and ``store/`` (the
@@ -109,7 +118,7 @@ __all__ = [
 #: Campaign kinds :func:`campaign` knows.
 CAMPAIGNS = ("collision",)
 #: Mixed into every run's store key: a store written by another version is not reused.
-VERSION = "collision-campaign-2"
+VERSION = "collision-campaign-3"
 #: The residual variants, in the order of the report (eq. 40, eq. 41, eq. 41 + τ̂_f).
 VARIANTS = ("link", "motor", "motor_comp")
 VARIANT_LABELS = {
@@ -596,6 +605,51 @@ def residual_statistics(
     }
 
 
+def ideal_residual(tau_ext: np.ndarray, gain: float, dt: float) -> np.ndarray:
+    """The residual an exact observer would show without noise or model error: the
+    first-order response K_O/(s + K_O) of the external torque held over each period
+    (row k responds to the torque of rows < k), r_k = a r_{k-1} + (1 - a) τ_{k-1},
+    a = exp(-K_O dt) [N·m]."""
+    tau = np.asarray(tau_ext, dtype=float)
+    a = math.exp(-gain * dt)
+    out = np.zeros_like(tau)
+    for k in range(1, tau.shape[0]):
+        out[k] = a * out[k - 1] + (1.0 - a) * tau[k - 1]
+    return out
+
+
+def ideal_statistics(
+    ideal: np.ndarray,
+    thresholds: np.ndarray,
+    t: np.ndarray,
+    onset_s: float,
+    joint: int,
+    window_s: float = DETECTION_WINDOW_S,
+) -> dict:
+    """What the contact itself makes visible, against the thresholds (the noise floor
+    they were calibrated on), from the noise-free residual :func:`ideal_residual`:
+
+    * ``ideal_peak_window``: max over the detection window [onset, onset + window_s]
+      of max_i |r̃_i|/c_i: at threshold scale s, a contact with this <= s cannot be
+      detected in time by any threshold on that residual (it is under the noise floor
+      the thresholds stand for) [-];
+    * ``ideal_peak_own``: max from the onset on of |r̃_j|/c_j at the contact's own
+      joint j: <= s, joint j never crosses on its own, so no threshold rule can
+      isolate the contact to its link (it looks like a contact one link in) [-].
+
+    Both 0 for a run without contact (``joint`` < 0)."""
+    if joint < 0:
+        return {"ideal_peak_window": 0.0, "ideal_peak_own": 0.0}
+    A = np.abs(ideal) / thresholds
+    k_on = int(np.searchsorted(t, onset_s - 1e-12))
+    k_end = int(np.searchsorted(t, onset_s + window_s + 1e-12, side="right"))
+    win = A[k_on:k_end]
+    return {
+        "ideal_peak_window": float(win.max()) if win.size else 0.0,
+        "ideal_peak_own": float(A[k_on:, joint].max()) if k_on < len(t) else 0.0,
+    }
+
+
 def _force_error(arm, res, r: np.ndarray, setting: dict, config: CampaignConfig) -> float:
     """||F̂ − F̄|| / ||F|| over the settled part of a step or ramp contact (NaN for an
     impact, a contact too short to settle, or a contact Jacobian of rank < 3)."""
@@ -633,10 +687,11 @@ def collision_run(run: int, seed: int, *, config: dict, thresholds: dict) -> dic
     }
     row["friction_scale_mean"] = float(np.mean(setting["friction_scale"]))
     row["contact_free_s"] = float(min(setting["onset_s"], cfg.t_final))
+    ideal = ideal_residual(res.tau_ext, cfg.observer_gain, cfg.dt)
     for v in VARIANTS:
-        stats = residual_statistics(
-            residuals[v], np.asarray(thresholds[v], dtype=float), res.t, setting["onset_s"]
-        )
+        c = np.asarray(thresholds[v], dtype=float)
+        stats = residual_statistics(residuals[v], c, res.t, setting["onset_s"])
+        stats.update(ideal_statistics(ideal, c, res.t, setting["onset_s"], setting["joint"]))
         stats["force_rel_error"] = _force_error(arm, res, residuals[v], setting, cfg)
         row.update({f"{v}.{k}": val for k, val in stats.items()})
     return row
@@ -906,6 +961,13 @@ def variant_metrics(rows, scale_index: int, window_s: float = DETECTION_WINDOW_S
     detected = np.isfinite(delay) & (delay <= window_s + 1e-12)
     any_detect = np.isfinite(delay)
     right = iso[detected] == contact["joint"].to_numpy(dtype=float)[detected]
+    s = THRESHOLD_SCALES[scale_index]
+    known = "ideal_peak_window" in contact and "ideal_peak_own" in contact
+
+    def seen(col):  # a table of an older version has no ideal_* columns
+        return contact[col].to_numpy(dtype=float) > s if known else np.zeros(len(contact), bool)
+
+    visible, own = seen("ideal_peak_window"), seen("ideal_peak_own")
     force = contact["force_rel_error"].to_numpy(dtype=float)
     force = force[np.isfinite(force)]
     return {
@@ -921,6 +983,15 @@ def variant_metrics(rows, scale_index: int, window_s: float = DETECTION_WINDOW_S
         if any_detect.any()
         else None,
         "isolation_accuracy": float(right.mean()) if detected.any() else None,
+        # counted apart: what the contact leaves under the thresholds (ideal_statistics)
+        "detectable_share": float(visible.mean()) if known and len(contact) else None,
+        "detection_rate_detectable": float(detected[visible].mean())
+        if known and visible.any()
+        else None,
+        "isolable_share": float(own[detected].mean()) if known and detected.any() else None,
+        "isolation_accuracy_isolable": float(right[own[detected]].mean())
+        if known and (own & detected).any()
+        else None,
         "force_rel_error_median": float(np.median(force)) if len(force) else None,
     }
 
@@ -983,6 +1054,10 @@ def summarize(long, config: CampaignConfig) -> dict:
             "detection_delay_median_s": "s",
             "detection_delay_p95_s": "s",
             "isolation_accuracy": "",
+            "detectable_share": "",
+            "detection_rate_detectable": "",
+            "isolable_share": "",
+            "isolation_accuracy_isolable": "",
             "force_rel_error_median": "",
             "auc": "",
         },
@@ -1012,13 +1087,21 @@ def _notes(s: dict) -> list[str]:
         "(nominal friction); the plant's friction differs from it by the drawn mismatch",
         "sensor noise is added to the recorded measurements the (passive) observers see; "
         "the controller ran on ideal sensors (sims/campaigns.py docstring)",
+        "counted apart: a contact is detectable when its noise-free residual "
+        "K_O/(s+K_O) tau_ext crosses some threshold within the detection window, "
+        "isolable when it crosses the threshold of the contact's own joint (else no "
+        "threshold rule can isolate it: it looks like a contact one link in); "
+        "detection_rate_detectable and isolation_accuracy_isolable are over those",
     ]
     for name in VARIANTS:
         m = v[name]
         lines.append(
             f"{name} ({VARIANT_LABELS[name]}): detection {pct(m['detection_rate'])}, "
             f"false alarms {rate(m['false_alarm_rate_per_hour'])}, isolation "
-            f"{pct(m['isolation_accuracy'])}, AUC "
+            f"{pct(m['isolation_accuracy'])} ({pct(m.get('isolation_accuracy_isolable'))} of "
+            f"the {pct(m.get('isolable_share'))} isolable; detection "
+            f"{pct(m.get('detection_rate_detectable'))} of the "
+            f"{pct(m.get('detectable_share'))} detectable), AUC "
             + ("n/a" if m["auc"] is None else f"{m['auc']:.3g}")
         )
     return lines

@@ -183,7 +183,9 @@ def run_campaign(args: argparse.Namespace) -> int:
         return 0
     keys = [
         "runs", "detection_rate", "false_alarm_rate_per_hour", "detection_delay_median_s",
-        "detection_delay_p95_s", "isolation_accuracy", "force_rel_error_median", "auc",
+        "detection_delay_p95_s", "isolation_accuracy", "detectable_share",
+        "detection_rate_detectable", "isolable_share", "isolation_accuracy_isolable",
+        "force_rel_error_median", "auc",
     ]  # fmt: skip
     variants = list(summary["variants"])
     rows = []
@@ -204,7 +206,7 @@ def run_campaign(args: argparse.Namespace) -> int:
             f"  warning: {lost} Dask worker{'s were' if lost > 1 else ' was'} lost during the "
             "campaign; their runs were computed again on the others (each stored once)"
         )
-    for note in summary.get("notes", [])[1:4]:
+    for note in summary.get("notes", [])[1:5]:
         print(f"  note: {note}")
     print(f"wrote {out}/: " + ", ".join(summary["files"].values()) + ", summary.json")
     return 0

@@ -375,3 +375,49 @@ def test_the_compiled_replay_is_observers_replay_on_the_noisy_log():
     np.testing.assert_allclose(ref["fo.tau_f_hat"], tau_f_hat, rtol=0, atol=1e-12)
     np.testing.assert_allclose(ref["link.r"], R["link"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(ref["motor.r"], R["motor"], rtol=0, atol=1e-12)
+
+
+def test_contacts_under_the_noise_floor_are_counted_apart():
+    """ideal_residual is the exact first-order response of the held torque (closed
+    form of a step: τ(1 - a^(k-k0)), a = e^{-K_O dt}); a contact whose noise-free
+    residual stays under every threshold in the detection window is not detectable,
+    one whose own joint stays under its threshold is not isolable, and the metrics
+    count both apart."""
+    dt, K = 1e-3, 50.0
+    t = np.arange(400) * dt
+    tau = np.zeros((t.size, 3))
+    k0 = 100
+    tau[k0:300] = [2.0, 0.3, 0.04]
+    ideal = C.ideal_residual(tau, K, dt)
+    a = np.exp(-K * dt)
+    k = np.arange(k0 + 1, 300)
+    np.testing.assert_allclose(ideal[k], np.outer(1 - a ** (k - k0), tau[k0]), rtol=1e-12)
+    assert not ideal[: k0 + 1].any()
+    c = np.array([0.5, 0.5, 0.05])
+    st = C.ideal_statistics(ideal, c, t, t[k0], joint=2)
+    # within 50 ms joint 0 reaches 2 (1 - a^50) / 0.5; joint 2 at most 0.04 (1 - a^200)
+    # / 0.05 (row 300 answers the last held row, 299)
+    assert st["ideal_peak_window"] == pytest.approx(2 * (1 - a**50) / 0.5, rel=1e-9)
+    assert st["ideal_peak_own"] == pytest.approx(0.04 * (1 - a ** (300 - k0)) / 0.05, rel=1e-9)
+    assert C.ideal_statistics(ideal, c, t, t[k0], joint=-1) == {
+        "ideal_peak_window": 0.0, "ideal_peak_own": 0.0}  # fmt: skip
+    S = len(C.THRESHOLD_SCALES)
+    ks = C.THRESHOLD_SCALES.index(1.0)
+
+    def row(delay, iso, joint, win, own):
+        return dict(run=0, variant="link", status="ok", contact=True, joint=joint,
+                    delay_s=[delay] * S, isolated_joint=[iso] * S, false_alarms=[0] * S,
+                    contact_free_s=1.0, force_rel_error=np.nan,
+                    ideal_peak_window=win, ideal_peak_own=own)  # fmt: skip
+
+    rows = pd.DataFrame([row(0.01, 2, 2, 4.0, 3.0),       # detected, isolated
+                         row(0.01, 1, 2, 4.0, 0.8),       # detected, not isolable
+                         row(np.nan, -1, 0, 0.6, 0.6),    # under the noise floor
+                         row(0.02, 0, 1, 2.0, 1.5)])  # isolable, isolated wrong  # fmt: skip
+    m = C.variant_metrics(rows, ks)
+    assert m["detection_rate"] == pytest.approx(3 / 4)
+    assert m["detectable_share"] == pytest.approx(3 / 4)
+    assert m["detection_rate_detectable"] == pytest.approx(1.0)
+    assert m["isolation_accuracy"] == pytest.approx(1 / 3)
+    assert m["isolable_share"] == pytest.approx(2 / 3)
+    assert m["isolation_accuracy_isolable"] == pytest.approx(1 / 2)

@@ -135,3 +135,56 @@ def test_truncated_force_estimate_never_blows_up(planar_2r):
     assert rank == 2
     np.testing.assert_allclose(F, ob.identify_force(planar_2r, q, "link2", point, r)[0], atol=1e-9)
     np.testing.assert_allclose(J.T @ F, r, atol=1e-9)
+
+
+def _step_residual(tau, t, t_on, t_off, noise, seed):
+    """The exact discrete first-order response of a force held on [t_on, t_off), plus
+    white noise of std ``noise`` on every joint [N·m]."""
+    a = np.exp(-K_O * DT)
+    R = np.zeros((t.size, len(tau(t_on))))
+    for i in range(1, t.size):
+        on = t_on <= t[i - 1] < t_off
+        R[i] = a * R[i - 1] + (1 - a) * (tau(t[i - 1]) if on else 0.0)
+    return R + np.random.default_rng(seed).normal(0.0, noise, R.shape)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_onset_window_lasts_until_the_release_not_until_noise_or_motion(seed):
+    """A contact held 0.3 s whose torque sags by 40 % as the arm moves (J_cᵀF varies,
+    over 0.3 s), seen through sensor noise of a tenth of the detection level: the
+    window ends at the release (its e^{-K_O t} decay reaches DECAY within
+    -ln(DECAY)/K_O = 4.5 ms, the smoothing adds at most half its width), never before
+    it — with ‖r‖ compared sample by sample against its maximum since detection, the
+    noise ended windows after a sample or two and the sag after 0.1 s."""
+    from observers.collision import DECAY, SMOOTHING_S, onset_end
+
+    t = np.arange(int(0.6 / DT) + 1) * DT
+    t_on, t_off = 0.1, 0.4
+    base = np.array([1.0, -0.6, 0.3, 0.05])
+
+    def tau(s):
+        return base * (1.0 - 0.4 * (s - t_on) / (t_off - t_on))
+
+    R = _step_residual(tau, t, t_on, t_off, noise=0.1 * 0.3, seed=seed)
+    k0 = int(np.flatnonzero(np.abs(R[:, 0]) > 0.3)[0])  # detection on joint 0 at 0.3
+    e = onset_end(t[k0:], R[k0:])
+    t_end = t[k0 + e]
+    decay = -np.log(DECAY) / K_O
+    assert t_off <= t_end <= t_off + decay + SMOOTHING_S / 2 + 2 * DT, (t_end, t_off)
+
+
+def test_a_sustained_small_distal_torque_counts_a_ringing_one_does_not():
+    """Over the window, the contact's own joint k carries 1 % of the proximal residual
+    but keeps its sign (a held force's small lever): in contact. A joint beyond k
+    rings around zero at the same 1 % (the springs' load-proportional error): not in
+    contact, though both cross their (small) thresholds."""
+    from observers.collision import ISOLATION_RATIO, contact_joints
+
+    t = np.arange(200) * DT
+    r = np.zeros((t.size, 4))
+    r[:, 0] = 2.0
+    r[:, 2] = 0.02 * (1 + 0.2 * np.sin(2 * np.pi * 5 * t))  # 1 %, one sign
+    r[:, 3] = 0.02 * np.sin(2 * np.pi * 40 * t)  # 1 %, ringing
+    assert 0.02 / 2.0 < ISOLATION_RATIO  # both under the ratio: the sign decides
+    over = np.abs(r) > np.array([0.5, 0.5, 0.01, 0.01])
+    assert list(contact_joints(over, r)) == [0, 2]
