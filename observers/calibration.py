@@ -38,12 +38,13 @@ MARGIN = 1.5
 FLOOR = 1e-6
 
 
-def _residual(log, arm, gain, torque):
+def _residual(log, arm, gain, torque, friction=None, offset=None):
     import observers as ob
 
     torque = torque or ("joint" if log.tau_J is not None else "motor")
     mo = ob.MomentumObserver(arm, log.dt, gain, torque=torque)
-    return np.asarray(ob.replay(log, arm, [mo])["mo.r"]), torque
+    r = ob.replay(log, arm, [mo], friction=friction, offset=offset)["mo.r"]
+    return np.asarray(r), torque
 
 
 def calibrate_thresholds(
@@ -55,6 +56,8 @@ def calibrate_thresholds(
     margin: float = MARGIN,
     quantile: float | None = None,
     source: str | None = None,
+    friction=None,
+    offset=None,
 ) -> dict:
     """Per-joint contact/collision thresholds from a contact-free log (module doc).
 
@@ -74,6 +77,11 @@ def calibrate_thresholds(
         In (0, 1]: base = that quantile of |r_i| instead of its peak.
     source : str, optional
         Where the log came from (written into the result).
+    friction, offset : optional
+        Identified link-side friction (one model per joint) and torque offsets [N·m]
+        taken out of tau_J before the residual (:func:`fjr_pin.load_friction`, as
+        ``observe --friction``): thresholds for the compensated residual are smaller,
+        and must be used with the same compensation (``friction_compensated``).
 
     Returns
     -------
@@ -86,7 +94,7 @@ def calibrate_thresholds(
         raise ParameterError(f"margin: expected > 1 (above the free log's residual), got {margin}.")
     if quantile is not None and not 0.0 < quantile <= 1.0:
         raise ParameterError(f"quantile: expected in (0, 1], e.g. 0.999, got {quantile}.")
-    r, torque = _residual(log, arm, gain, torque)
+    r, torque = _residual(log, arm, gain, torque, friction, offset)
     a = np.abs(r)
     base = a.max(axis=0) if quantile is None else np.quantile(a, quantile, axis=0)
     base = np.maximum(base, FLOOR)
@@ -100,6 +108,7 @@ def calibrate_thresholds(
         "quantile": quantile,
         "gain": np.broadcast_to(np.asarray(gain, dtype=float), (arm.nv,)).tolist(),
         "torque": torque,
+        "friction_compensated": friction is not None or offset is not None,
         "duration": float(log.t[-1] - log.t[0]),
         "robot": arm.name,
         "joint_names": list(arm.joint_names),
@@ -108,15 +117,18 @@ def calibrate_thresholds(
     }
 
 
-def false_alarms_per_hour(log, arm, upper, lower=None, *, gain=50.0, torque=None) -> dict:
+def false_alarms_per_hour(
+    log, arm, upper, lower=None, *, gain=50.0, torque=None, friction=None, offset=None
+) -> dict:
     """Events a detector with thresholds ``upper`` / ``lower`` [N·m] raises on the
-    contact-free ``log``: ``{"events", "duration" [s], "per_hour"}``."""
+    contact-free ``log`` (with ``friction``/``offset`` taken out of tau_J as in
+    :func:`calibrate_thresholds`): ``{"events", "duration" [s], "per_hour"}``."""
     import observers as ob
 
     torque = torque or ("joint" if log.tau_J is not None else "motor")
     mo = ob.MomentumObserver(arm, log.dt, gain, torque=torque)
     cd = ob.CollisionDetector(mo, thresholds=upper, release=lower)
-    res = ob.replay(log, arm, [mo, cd])
+    res = ob.replay(log, arm, [mo, cd], friction=friction, offset=offset)
     n = len(res.events["cd"])
     duration = float(log.t[-1] - log.t[0])
     return {"events": n, "duration": duration, "per_hour": n / duration * 3600.0}

@@ -147,7 +147,7 @@ def _observe_spec(args: argparse.Namespace) -> _ObserveSpec:
     notes = list(log.notes)
     friction = _friction_arg(args, log, notes)
     upper = _vector(args.upper, n, "--upper", "N*m")
-    calib = _calibrated_thresholds(args, arm, torque, gain, out_dir, notes)
+    calib = _calibrated_thresholds(args, arm, torque, gain, out_dir, notes, friction)
     if calib is not None and upper is None:
         upper = np.asarray(calib["upper"], dtype=float)
         if args.lower is None:
@@ -208,9 +208,14 @@ def _add_calibration_options(p) -> None:
     )
 
 
-def _calibrated_thresholds(args, arm, torque, gain, out_dir: Path, notes: list):
+def _calibrated_thresholds(
+    args, arm, torque, gain, out_dir: Path, notes: list, friction=(None, None)
+):
     """The thresholds of --calibrate (written to thresholds.json) or --thresholds, with
-    the false alarms per hour on the free and held-out logs; None without either."""
+    the false alarms per hour on the free and held-out logs; None without either. With
+    --friction, the calibration and the false alarms use the compensated residual."""
+    fr = {"friction": friction[0], "offset": friction[1]}
+    compensated = friction[0] is not None or friction[1] is not None
     from fjr_pin.cli.common import _read_log
 
     from .calibration import calibrate_thresholds, false_alarms_per_hour, load_thresholds
@@ -230,11 +235,11 @@ def _calibrated_thresholds(args, arm, torque, gain, out_dir: Path, notes: list):
         free_log = free(calibrate)
         calib = calibrate_thresholds(
             free_log, arm, gain=gain, torque=torque, margin=args.margin,
-            quantile=args.quantile, source=str(calibrate),
+            quantile=args.quantile, source=str(calibrate), **fr,
         )  # fmt: skip
         calib["false_alarms"] = {
             "calibration_log": false_alarms_per_hour(
-                free_log, arm, calib["upper"], calib["lower"], gain=gain, torque=torque
+                free_log, arm, calib["upper"], calib["lower"], gain=gain, torque=torque, **fr
             )
         }
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -246,10 +251,17 @@ def _calibrated_thresholds(args, arm, torque, gain, out_dir: Path, notes: list):
         calib = load_thresholds(given, arm.nv)
         calib.setdefault("false_alarms", {})
         notes.append(f"thresholds from {given}")
+        was = calib.get("friction_compensated")
+        if was is not None and bool(was) != compensated:
+            notes.append(
+                f"warning: {given} was calibrated {'with' if was else 'without'} friction "
+                f"compensation and is used {'with' if compensated else 'without'} it: "
+                "calibrate again with the same --friction (or none)"
+            )
     held = getattr(args, "held_out", None)
     if held is not None:
         calib["false_alarms"]["held_out_log"] = false_alarms_per_hour(
-            free(held), arm, calib["upper"], calib["lower"], gain=gain, torque=torque
+            free(held), arm, calib["upper"], calib["lower"], gain=gain, torque=torque, **fr
         )
     return calib
 

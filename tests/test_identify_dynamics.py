@@ -20,6 +20,7 @@ import pytest
 import fjr_pin as fp
 from fjr_pin.data.log import RobotLog
 from fjr_pin.ident import dynamics as dyn
+from fjr_pin.model.perturb import perturbed_model as _perturbed
 from fjr_pin.physics.friction import Sigmoid
 
 #: Gaz et al. 2019, supplementary Table I: φ1 [N·m], φ2 [s/rad], φ3 [rad/s] per joint.
@@ -37,23 +38,7 @@ DQ_NOISE = 1e-4  # rad/s
 
 def perturbed_model(arm, rng):
     """A copy of the arm's model with every body changed by 20–30 % (still physical)."""
-    model = arm.model.copy()
-
-    def factor(k):
-        return 1 + rng.choice([-1, 1], k) * rng.uniform(0.2, 0.3, k)
-
-    for j in range(1, model.njoints):
-        body = model.inertias[j]
-        c0 = np.asarray(body.lever)
-        c = c0 * factor(3) + (factor(3) - 1) * 0.1 * np.linalg.norm(c0)
-        Ic = np.asarray(body.inertia)
-        sigma = 0.5 * np.trace(Ic) * np.eye(3) - Ic  # second moments about the COM (>= 0)
-        S = np.diag(factor(3))
-        sigma = S @ sigma @ S
-        model.inertias[j] = pin.Inertia(
-            body.mass * factor(1)[0], c, np.trace(sigma) * np.eye(3) - sigma
-        )
-    return model
+    return _perturbed(arm.model, rng)
 
 
 def fourier_trajectory(arm, t, rng, harmonics=5, f0=0.2):

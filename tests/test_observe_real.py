@@ -169,3 +169,42 @@ def test_a_log_option_on_a_csv_is_refused(tmp_path, logs, capsys):
     code = main(["observe", str(csv), "--robot", "planar_2r", "--topic", "/x", "--out",
                  str(tmp_path / "o")])  # fmt: skip
     assert code == 2 and "--topic is for ROS bags" in capsys.readouterr().err
+
+
+def _link_friction_log(arm, seed, friction):
+    """A contact-free log whose joint torque sensors read the link-side friction too:
+    tau_J = RNEA(q, q̇, q̈) + F(q̇) along a two-joint sine, with JTS noise 0.02 N·m."""
+    import pinocchio as pin
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 3.0, 1e-3)
+    w = 2 * np.pi * np.array([0.5, 0.7])
+    q = np.array([0.3, -0.5]) + 0.4 * np.sin(w * t[:, None])
+    dq = 0.4 * w * np.cos(w * t[:, None])
+    ddq = -0.4 * w**2 * np.sin(w * t[:, None])
+    data = arm.model.createData()
+    tau = np.array([pin.rnea(arm.model, data, q[k], dq[k], ddq[k]) for k in range(t.size)])
+    tau += np.column_stack([f.steady_state(dq[:, i]) for i, f in enumerate(friction)])
+    return fp.RobotLog(t=t, q=q, dq=dq, tau_J=tau + 0.02 * rng.normal(size=q.shape), robot=arm.name)
+
+
+def test_calibration_with_friction_compensation_takes_the_friction_out(planar_2r, tmp_path):
+    """Link-side friction (a sigmoid of 1.5 N·m) is an external torque to the residual:
+    calibrated without compensation the thresholds sit above the friction; with the
+    friction taken out of tau_J (the exact model) they sit at the noise, an order of
+    magnitude lower, and thresholds.json says which residual they are for."""
+    friction = [fp.Sigmoid(phi1=3.0, phi2=20.0, phi3=0.0)] * 2  # steps of ±1.5 N·m
+    log = _link_friction_log(planar_2r, 1, friction)
+    plain = ob.calibrate_thresholds(log, planar_2r, gain=GAIN)
+    comp = ob.calibrate_thresholds(log, planar_2r, gain=GAIN, friction=friction)
+    assert min(plain["base"]) > 1.0  # the friction's 1.5 N·m, filtered, is in the residual
+    assert max(comp["base"]) < 0.1 * min(plain["base"])
+    assert comp["friction_compensated"] and not plain["friction_compensated"]
+    held = _link_friction_log(planar_2r, 2, friction)
+    fa = ob.false_alarms_per_hour(
+        held, planar_2r, comp["upper"], comp["lower"], gain=GAIN, friction=friction
+    )
+    assert fa["duration"] == pytest.approx(3.0 - 1e-3)
+    # without the compensation these small thresholds see the friction as contacts
+    fa_wrong = ob.false_alarms_per_hour(held, planar_2r, comp["upper"], comp["lower"], gain=GAIN)
+    assert fa_wrong["events"] > fa["events"]
