@@ -13,7 +13,9 @@ The residual r ≈ K_O/(s + K_O) τ_ext of a :class:`~observers.momentum.Momentu
   release transient on a distal joint does not re-isolate), and carrying at least
   :data:`ISOLATION_RATIO` of the window's largest residual or a residual that keeps
   its sign over the window (:data:`CONSISTENCY`: a held contact's torque does, the
-  springs' ringing does not);
+  springs' ringing does not) — all measured from the joint's residual just before the
+  event (:data:`BASELINE_S`), which it must leave by more than its release threshold
+  (on a real arm a joint's model error can sit at its threshold with no contact);
 * **identification**: at a known contact point on a known link, F̂ = argmin
   ‖J_cᵀ F − r‖ (least squares with the 3×nv point Jacobian); the force is determined
   when J_c has rank 3, and its accuracy degrades with the condition number
@@ -68,6 +70,9 @@ __all__ = [
     "ISOLATION_RATIO",
     "DECAY",
     "CONSISTENCY",
+    "BASELINE_S",
+    "CHANGE_SHARE",
+    "pre_event_baseline",
     "SMOOTHING_S",
     "RELEASE_S",
 ]
@@ -475,19 +480,51 @@ ISOLATION_RATIO = 0.02
 CONSISTENCY = 0.3
 
 
-def contact_joints(over, r) -> np.ndarray:
+#: The residual a joint had before the event [s]: the mean over this span before its
+#: first sample is its baseline (model error and friction change slowly with the
+#: motion; a contact adds to them).
+BASELINE_S = 0.02
+
+
+#: A joint counts in contact only if the event moved its residual from the baseline by
+#: more than this share of its release (lower) threshold. The whole threshold (1) cut
+#: contacts whose own-joint torque lies between half and all of it: on the perturbed
+#: panda of benchmarks/real_observers.py (URDF, calibrated) 6 of 11 detected contacts
+#: isolated right at 1, 8 at 0.5 (and 7 with no such test: a joint whose model error
+#: sat at its threshold before the contact was counted).
+CHANGE_SHARE = 0.5
+
+
+def pre_event_baseline(t, r, k: int) -> np.ndarray:
+    """Mean of the rows of ``r`` with t in [t_k - BASELINE_S, t_k) (zeros if none)."""
+    t = np.asarray(t, dtype=float)
+    a = int(np.searchsorted(t, t[k] - BASELINE_S - 1e-12))
+    rows = np.asarray(r, dtype=float)[a:k]
+    return rows.mean(axis=0) if rows.shape[0] else np.zeros(np.shape(r)[1])
+
+
+def contact_joints(over, r, baseline=None, lower=None) -> np.ndarray:
     """The joints in contact over an onset window: over a threshold (``over``, rows x
-    joints) at some sample, and either with a peak |r_i| of at least
-    :data:`ISOLATION_RATIO` of the window's largest or with a residual that keeps its
-    sign (:data:`CONSISTENCY`); sorted indices."""
+    joints) at some sample; with ``lower`` [N·m], moved from their pre-event
+    ``baseline`` (:func:`pre_event_baseline`) by more than :data:`CHANGE_SHARE` ×
+    ``lower`` at some sample
+    (a joint whose model error alone sits near its threshold is not pushed over it by
+    the contact); and, of that change, either a peak of at least
+    :data:`ISOLATION_RATIO` of the window's largest or a sign kept over the window
+    (:data:`CONSISTENCY`); sorted indices."""
     over = np.asarray(over, dtype=bool)
     if over.shape[0] == 0:
         return np.zeros(0, dtype=np.int64)
     r = np.asarray(r, dtype=float)
+    if baseline is not None:
+        r = r - np.asarray(baseline, dtype=float)
     peak = np.abs(r).max(axis=0)
     large = peak >= ISOLATION_RATIO * peak.max()
     steady = np.abs(r.mean(axis=0)) >= CONSISTENCY * peak
-    return np.flatnonzero(over.any(axis=0) & (large | steady))
+    keep = over.any(axis=0) & (large | steady)
+    if lower is not None:
+        keep &= peak > CHANGE_SHARE * np.asarray(lower, dtype=float)
+    return np.flatnonzero(keep)
 
 
 class _EventRecorder:
@@ -499,17 +536,27 @@ class _EventRecorder:
     :class:`CollisionEvent` s by :meth:`events`, vectorised over each contact.
     """
 
-    _KEYS = ("t", "contact", "over", "iso", "r", "F", "cond", "fault")
+    _KEYS = ("t", "contact", "over", "iso", "r", "F", "cond", "fault", "base")
 
-    def __init__(self, links: Sequence[str], onset: float | None = ONSET_WINDOW):
+    def __init__(self, links: Sequence[str], lower=None, onset: float | None = ONSET_WINDOW):
         self.links = list(links)
+        self.lower = None if lower is None else np.asarray(lower, dtype=float)
         self.onset = onset
         self._blocks: list[tuple] = []
         self._in_contact = False
+        self._recent: list[tuple[float, np.ndarray]] = []  # (t, r) of the last BASELINE_S
+
+    def _remember(self, t, r) -> np.ndarray:
+        """The baseline before sample (t, r) (:func:`pre_event_baseline`), then keep it."""
+        self._recent = [(s, x) for s, x in self._recent if s >= t - BASELINE_S - 1e-12]
+        base = np.mean([x for _, x in self._recent], axis=0) if self._recent else np.zeros(len(r))
+        self._recent.append((float(t), np.array(r, dtype=float)))
+        return base
 
     def record(self, t, in_contact, over, iso, r, F=None, cond=None, fault=None):
         """One sample: t [s], in contact, joints over (bool, n), isolated joint, r [N·m],
         F̂ [N] and cond (None without identification), fault (bool, n, or None)."""
+        base = self._remember(t, r)
         if not (in_contact or self._in_contact):
             return
         self._in_contact = bool(in_contact)
@@ -521,6 +568,7 @@ class _EventRecorder:
             None if F is None else np.array([F], dtype=float),
             None if cond is None else np.array([cond], dtype=float),
             None if fault is None else np.array([fault], dtype=bool),
+            np.array([base], dtype=float),
         )  # fmt: skip
         self._blocks.append(row)
 
@@ -530,9 +578,19 @@ class _EventRecorder:
         contact = np.asarray(contact, dtype=bool)
         prev = np.r_[self._in_contact, contact[:-1]] if contact.size else contact
         keep = contact | prev
+        t, r = np.asarray(t, dtype=float), np.asarray(r, dtype=float)
+        # the baseline of each event's first row, from this block and the kept tail
+        tt = np.r_[[s for s, _ in self._recent], t]
+        rr = np.vstack([x for _, x in self._recent] + [r]) if self._recent else r
+        m = len(self._recent)
+        base = np.zeros_like(r)
+        for k in np.flatnonzero(contact & ~prev):
+            base[k] = pre_event_baseline(tt, rr, m + k)
+        tail = t >= (t[-1] if t.size else 0.0) - BASELINE_S - 1e-12
+        self._recent = [(float(s), x) for s, x in zip(tt[m:][tail], r[tail], strict=True)]
         if contact.size:
             self._in_contact = bool(contact[-1])
-        cols = (t, contact, over, iso, r, F, cond, fault)
+        cols = (t, contact, over, iso, r, F, cond, fault, base)
         self._blocks.append(tuple(None if c is None else np.asarray(c)[keep] for c in cols))
 
     def _rows(self) -> dict:
@@ -563,7 +621,7 @@ class _EventRecorder:
         """The event of the in-contact rows a..b-1 (released at row b, if kept)."""
         over, F, cond, fault = rows["over"], rows["F"], rows["cond"], rows["fault"]
         e = onset_end(rows["t"][a:b], rows["r"][a:b], self.onset)
-        joints = contact_joints(over[a : a + e], rows["r"][a : a + e])
+        joints = contact_joints(over[a : a + e], rows["r"][a : a + e], rows["base"][a], self.lower)
         iso = int(joints[-1]) if joints.size else -1
         has_F = F is not None and cond is not None
         return CollisionEvent(
@@ -663,7 +721,7 @@ class CollisionDetector:
                     f"CollisionDetector.fault_ratio: expected a number > 0 or None, got {fault_ratio!r}."
                 )
         self.fault_ratio = fault_ratio
-        self._rec = _EventRecorder(self.joint_links)
+        self._rec = _EventRecorder(self.joint_links, self.logic.release)
         self._k: int | None = None
         self._out: dict = {}
 
@@ -682,7 +740,7 @@ class CollisionDetector:
         """Reset the momentum observer (harmless if the loop also does) and the events."""
         self.observer.reset(step)
         self.logic.reset()
-        self._rec = _EventRecorder(self.joint_links)
+        self._rec = _EventRecorder(self.joint_links, self.logic.release)
         n = self.arm.nv
         names = ["r", ("collision", ()), "joints_over", ("isolated_joint", ())]
         names.append(("isolated_link_index", ()))  # the former name of isolated_joint
@@ -845,7 +903,7 @@ def detect_collisions(
             )
     logic = ThresholdLogic(thresholds, release, n)
     links = joint_links(arm) if arm is not None else [f"joint {i}" for i in range(n)]
-    rec = _EventRecorder(links)
+    rec = _EventRecorder(links, logic.release)
     for k, t in enumerate(result.t):
         in_contact, over, iso = logic.step(R[k])
         F = cond = None

@@ -97,7 +97,7 @@ from fjr_pin.loop.protocols import Measurement, StepData
 from fjr_pin.loop.simulation import DEFAULT_INTEGRATOR, INTEGRATORS
 from fjr_pin.physics.friction import LuGre
 from observers import FirstOrderFrictionObserver, MomentumObserver, joint_links
-from observers.collision import ONSET_WINDOW, contact_joints, onset_end
+from observers.collision import ONSET_WINDOW, contact_joints, onset_end, pre_event_baseline
 from observers.friction_observers import first_order_kernel
 from observers.momentum import momentum_kernel
 
@@ -594,7 +594,11 @@ def residual_statistics(
             seg = slice(k_on + k0, k_on + k1 + 1)
             e = onset_end(t[seg], r[seg], ONSET_WINDOW)
             # in contact: over the lower level (ISOLATION_LOWER x the threshold)
-            joints = contact_joints(A_post[k0 : k0 + e] > ISOLATION_LOWER * s, r[seg][:e])
+            lower = ISOLATION_LOWER * s * thresholds
+            base = pre_event_baseline(t, r, k_on + k0)
+            joints = contact_joints(
+                A_post[k0 : k0 + e] > ISOLATION_LOWER * s, r[seg][:e], base, lower
+            )
             iso[i] = int(joints.max()) if joints.size else -1
     return {
         "peak_before": float(pre.max()) if len(pre) else 0.0,

@@ -188,3 +188,24 @@ def test_a_sustained_small_distal_torque_counts_a_ringing_one_does_not():
     assert 0.02 / 2.0 < ISOLATION_RATIO  # both under the ratio: the sign decides
     over = np.abs(r) > np.array([0.5, 0.5, 0.01, 0.01])
     assert list(contact_joints(over, r)) == [0, 2]
+
+
+def test_a_joint_whose_model_error_sits_at_its_threshold_is_not_in_contact():
+    """A force on link 1 (τ_ext on joint 0 only). Joint 1's residual carries a slowly
+    varying model error that reaches 1.1 × its lower threshold during the event — as it
+    did before it: the contact did not move it, so it is not in contact and the event
+    isolates link 1 (with the plain lower-threshold rule it isolated link 2). Joint 2,
+    pushed by a contact from 0 to 1.2 × its lower threshold, would count."""
+    t = np.arange(int(1.0 / DT) + 1) * DT
+    upper, lower = np.array([1.0, 0.3, 0.3]), np.array([0.6, 0.2, 0.2])
+    R = _step_residual(lambda s: np.array([2.0, 0.0, 0.0]), t, 0.5, 0.8, noise=0.005, seed=3)
+    R[:, 1] += 0.22 * (1 + 0.05 * np.sin(2 * np.pi * 0.5 * t))  # model error near `lower`
+    res = fp.SimResult(t=t, signals={"mo.r": R, "q": np.zeros((t.size, 3))})
+    ev = ob.detect_collisions(res, upper, "mo.r", release=lower)
+    ev = [e for e in ev if e.t_detect >= 0.5]
+    assert ev and ev[0].joints == (0,) and ev[0].isolated_joint == 0
+    R2 = R.copy()
+    R2[:, 2] += _step_residual(lambda s: np.array([0.0, 0.0, 0.24]), t, 0.5, 0.8, 0.0, 0)[:, 2]
+    res2 = fp.SimResult(t=t, signals={"mo.r": R2, "q": np.zeros((t.size, 3))})
+    ev2 = [e for e in ob.detect_collisions(res2, upper, "mo.r", release=lower) if e.t_detect >= 0.5]
+    assert ev2 and ev2[0].isolated_joint == 2 and 1 not in ev2[0].joints
