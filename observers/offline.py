@@ -268,30 +268,60 @@ def _franka_outputs(rec, name, r, lower, upper) -> None:
 def link_far_point(arm, link: str) -> np.ndarray:
     """The point of ``link`` farthest from its joint axis, in the link frame [m].
 
-    Among the origins of the child joints and of the frames attached to the joint
-    that moves ``link``, the one farthest from that joint's origin (e.g. the next
-    joint's axis, or the tip of the last link). A force at the link's own origin, on
-    its joint axis, would exert no torque on that joint, so this is where a contact
-    force estimate (r = J_cᵀ F) is best conditioned without knowing the contact point.
+    Among the origins of the child joints, of the frames attached to the joint that
+    moves ``link``, the link's centre of mass and the vertices of its mesh
+    (:meth:`fjr_pin.RobotArm.surface_points`), the one with the longest lever about
+    that joint's axis (distance from the axis for a revolute joint; from the joint's
+    origin otherwise), ties broken by the distance from the origin — e.g. the next
+    joint's origin, the tip of the last link, or, where the next joint sits on this
+    joint's axis (the panda's link 1: joint 2's origin is on joint 1's axis), the
+    link's outer surface. A force on the joint axis exerts no torque on that joint, so this
+    is where a contact force estimate (r = J_cᵀ F) is best conditioned without
+    knowing the contact point.
     """
     import pinocchio as pin
 
     model = arm.model
     fid = model.getFrameId(link, pin.FrameType.BODY)  # a joint may share the name
     jid = int(model.frames[fid].parentJoint)
-    best, best_d = pin.SE3.Identity().translation, -1.0
     cands = [
         model.jointPlacements[c].translation
         for c in range(1, model.njoints)
         if model.parents[c] == jid
     ]
     cands += [f.placement.translation for f in model.frames if int(f.parentJoint) == jid]
+    cands.append(np.asarray(model.inertias[jid].lever))
+    # the link's surface (its mesh's vertices, link frame -> joint frame)
+    place = model.frames[fid].placement
+    surface = arm.surface_points(link) @ np.asarray(place.rotation).T + place.translation
+    cands.extend(surface)
+    axis = _revolute_axis(model, jid)
+    best, best_key = np.zeros(3), (-1.0, -1.0)
     for p in cands:
+        p = np.asarray(p, dtype=float)
         d = float(np.linalg.norm(p))
-        if d > best_d:
-            best, best_d = np.asarray(p, dtype=float), d
+        lever = d if axis is None else float(np.linalg.norm(p - (p @ axis) * axis))
+        key = (round(lever, 9), d)
+        if key > best_key:
+            best, best_key = p, key
     # from the joint frame to the link frame
     return np.asarray(model.frames[fid].placement.actInv(best), dtype=float)
+
+
+def _revolute_axis(model, jid: int):
+    """The unit rotation axis of joint ``jid`` in its own frame (None unless the joint
+    is a 1-dof rotation: revolute, continuous, or unaligned revolute)."""
+    import pinocchio as pin
+
+    joint = model.joints[jid]
+    if joint.nv != 1:
+        return None
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    S = np.asarray(data.joints[jid].S).reshape(6, -1)[:, 0]
+    w = S[3:]
+    nw = float(np.linalg.norm(w))
+    return None if nw < 1e-12 or np.linalg.norm(S[:3]) > 1e-9 * nw else w / nw
 
 
 def event_forces(result: SimResult, arm, events: Sequence[CollisionEvent], residual: str):

@@ -292,43 +292,12 @@ def _arm_setup(robot: str):
     arm = fp.RobotArm.load(robot)
     links = joint_links(arm)
     home = arm.home()
-    points = {link: _surface_points(arm, link) for link in links}
+    points = {link: arm.surface_points(link) for link in links}
     # reference force: the largest gravity torque at home over the arm's reach
     reach = max(float(np.linalg.norm(arm.point_position(home, link))) for link in links)
     g_max = float(np.abs(arm.gravity_torque(home)).max())
     f_ref = g_max / max(reach, 0.05) if g_max > 0 else 10.0
     return arm, links, home, points, f_ref
-
-
-def _surface_points(arm, link: str) -> np.ndarray:
-    """Points of ``link``'s collision (else visual) mesh in the link frame [m]; its CoM
-    (with an ``(n, 3)`` shape of 1) when it has no mesh."""
-    fid = arm.link_frame_id(link)  # the link's frame, where a joint shares its name
-    frame = arm.model.frames[fid]
-    try:
-        visual, collision = arm.geometry_models()
-    except Exception:  # no meshes found: fall back to the CoM
-        visual = collision = None
-    for geoms in (collision, visual):
-        if geoms is None:
-            continue
-        pts = []
-        for g in geoms.geometryObjects:
-            if g.parentFrame != fid:
-                continue
-            try:
-                v = np.asarray(g.geometry.vertices(), dtype=float)
-            except Exception:  # a primitive (box, capsule): no vertex list
-                continue
-            if v.ndim == 2 and v.shape[1] == 3 and len(v):
-                # vertex in the geometry frame -> parent joint frame -> link frame
-                in_joint = (g.placement.rotation @ v.T).T + g.placement.translation
-                pts.append((in_joint - frame.placement.translation) @ frame.placement.rotation)
-        if pts:
-            return np.vstack(pts)
-    inertia = arm.model.inertias[frame.parentJoint]
-    com = frame.placement.actInv(pin.SE3(np.eye(3), np.asarray(inertia.lever))).translation
-    return np.asarray(com, dtype=float).reshape(1, 3)
 
 
 # ---------------------------------------------------------------------- one run

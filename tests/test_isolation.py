@@ -209,3 +209,26 @@ def test_a_joint_whose_model_error_sits_at_its_threshold_is_not_in_contact():
     res2 = fp.SimResult(t=t, signals={"mo.r": R2, "q": np.zeros((t.size, 3))})
     ev2 = [e for e in ob.detect_collisions(res2, upper, "mo.r", release=lower) if e.t_detect >= 0.5]
     assert ev2 and ev2[0].isolated_joint == 2 and 1 not in ev2[0].joints
+
+
+@pytest.mark.parametrize("name", fp.available_robots())
+def test_the_force_point_of_every_link_has_a_lever_about_its_joint(name):
+    """link_far_point (where F̂ is estimated without a known contact point) must not lie
+    on the link's own joint axis: there a force exerts no torque on that joint and F̂
+    = (J_cᵀ)⁺ r divides by the lever. The lever is read off Pinocchio's point Jacobian
+    (|∂v/∂q̇_k| = distance from the axis, for a revolute joint k): at least 2 cm on
+    every link of every arm, and no shorter than the link's centre of mass gives."""
+    arm = fp.RobotArm.load(name)
+    q = arm.home()
+    for k, link in enumerate(ob.joint_links(arm)):
+        jid = int(arm.model.frames[arm.link_frame_id(link)].parentJoint)
+        if arm.model.joints[jid].shortname().startswith("JointModelP"):
+            continue  # prismatic (a gripper finger): no axis to keep off
+        lever = np.linalg.norm(
+            np.asarray(arm.point_jacobian(q, link, link_far_point(arm, link)))[:3, k]
+        )
+        frame = arm.model.frames[arm.link_frame_id(link)]
+        c = frame.placement.actInv(np.asarray(arm.model.inertias[jid].lever))
+        lever_com = np.linalg.norm(np.asarray(arm.point_jacobian(q, link, c))[:3, k])
+        assert lever >= 0.02, (name, link, lever)
+        assert lever >= lever_com - 1e-12, (name, link, lever, lever_com)

@@ -618,6 +618,36 @@ class RobotArm:
         return int(jid) - 1  # -1: the link is fixed to the world
 
     # ------------------------------------------------------------------ geometry
+    def surface_points(self, link: str) -> np.ndarray:
+        """Points of ``link``'s collision (else visual) mesh in the link frame [m], (k, 3);
+        its centre of mass (k = 1) when it has no mesh (none found, or primitives only)."""
+        fid = self.link_frame_id(link)  # the link's frame, where a joint shares its name
+        frame = self.model.frames[fid]
+        try:
+            visual, collision = self.geometry_models()
+        except Exception:  # no meshes found: fall back to the CoM
+            visual = collision = None
+        for geoms in (collision, visual):
+            if geoms is None:
+                continue
+            pts = []
+            for g in geoms.geometryObjects:
+                if g.parentFrame != fid:
+                    continue
+                try:
+                    v = np.asarray(g.geometry.vertices(), dtype=float)
+                except Exception:  # a primitive (box, capsule): no vertex list
+                    continue
+                if v.ndim == 2 and v.shape[1] == 3 and len(v):
+                    # vertex in the geometry frame -> parent joint frame -> link frame
+                    in_joint = (g.placement.rotation @ v.T).T + g.placement.translation
+                    pts.append((in_joint - frame.placement.translation) @ frame.placement.rotation)
+            if pts:
+                return np.vstack(pts)
+        inertia = self.model.inertias[frame.parentJoint]
+        com = frame.placement.actInv(pin.SE3(np.eye(3), np.asarray(inertia.lever))).translation
+        return np.asarray(com, dtype=float).reshape(1, 3)
+
     def geometry_models(self) -> tuple[pin.GeometryModel, pin.GeometryModel]:
         """Visual and collision geometry of the (reduced) model, meshes resolved.
 
