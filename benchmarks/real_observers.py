@@ -210,6 +210,7 @@ def main(argv=None) -> int:
         hit = _observe(paths["contact"], out / name / "contact", robot, extra)
         row = {
             "false_alarms_per_hour_held_out": free["alarms_on_log"]["per_hour"],
+            "false_alarms_per_hour_held_out_upper_95": free["alarms_on_log"]["per_hour_upper_95"],
             "false_alarms_per_hour_contact_log": hit["alarms_on_log"].get("false_alarms_per_hour"),
             "libfranka_rms_difference_max": hit.get("libfranka", {}).get("rms_difference_max"),
             "upper_thresholds": hit["upper"],

@@ -30,7 +30,13 @@ import numpy as np
 from fjr_pin.data.files import write_json
 from fjr_pin.errors import FileFormatError, ParameterError
 
-__all__ = ["calibrate_thresholds", "false_alarms_per_hour", "load_thresholds", "save_thresholds"]
+__all__ = [
+    "calibrate_thresholds",
+    "false_alarms_per_hour",
+    "load_thresholds",
+    "rate_upper_bound",
+    "save_thresholds",
+]
 
 #: Default margin of the detection threshold over the contact-free peak.
 MARGIN = 1.5
@@ -122,7 +128,8 @@ def false_alarms_per_hour(
 ) -> dict:
     """Events a detector with thresholds ``upper`` / ``lower`` [N·m] raises on the
     contact-free ``log`` (with ``friction``/``offset`` taken out of tau_J as in
-    :func:`calibrate_thresholds`): ``{"events", "duration" [s], "per_hour"}``."""
+    :func:`calibrate_thresholds`): ``{"events", "duration" [s], "per_hour",
+    "per_hour_upper_95"}`` (the last: :func:`rate_upper_bound`)."""
     import observers as ob
 
     torque = torque or ("joint" if log.tau_J is not None else "motor")
@@ -131,7 +138,25 @@ def false_alarms_per_hour(
     res = ob.replay(log, arm, [mo, cd], friction=friction, offset=offset)
     n = len(res.events["cd"])
     duration = float(log.t[-1] - log.t[0])
-    return {"events": n, "duration": duration, "per_hour": n / duration * 3600.0}
+    return {
+        "events": n,
+        "duration": duration,
+        "per_hour": n / duration * 3600.0,
+        "per_hour_upper_95": rate_upper_bound(n, duration),
+    }
+
+
+def rate_upper_bound(events: int, duration: float, confidence: float = 0.95) -> float:
+    """One-sided upper confidence bound of a Poisson rate per hour from ``events`` seen
+    in ``duration`` seconds: chi²(confidence; 2 events + 2) / 2 per duration (the "rule
+    of three" for none: 3.0 events / duration at 95 %). A short free log that shows no
+    false alarm bounds the rate, it does not make it zero: 30 s without one still
+    allows 360 per hour."""
+    from scipy.stats import chi2
+
+    if duration <= 0:
+        return float("inf")
+    return float(chi2.ppf(confidence, 2 * int(events) + 2) / 2.0 / duration * 3600.0)
 
 
 def save_thresholds(path, thresholds: dict) -> Path:

@@ -283,14 +283,21 @@ def _log_alarm_rate(spec, events) -> dict:
 
     log = spec.log
     duration = float(log.t[-1] - log.t[0])
+    from .calibration import rate_upper_bound
+
     out = {"events": len(events), "duration": duration, "per_hour": len(events) / duration * 3600}
+    out["per_hour_upper_95"] = rate_upper_bound(len(events), duration)
     if log.tau_ext is not None:
         touching = np.abs(np.asarray(log.tau_ext)).max(axis=1) > 0.0
         k = np.searchsorted(log.t, [e.t_detect for e in events]).clip(0, log.N - 1)
         # a detection up to 0.2 s after a contact ends belongs to it (the residual decays)
         near = np.convolve(touching, np.ones(int(round(0.2 / log.dt)) + 1), "full")[: log.N] > 0
         false = int(np.sum(~near[k]))
-        out.update(false_alarms=false, false_alarms_per_hour=false / duration * 3600)
+        out.update(
+            false_alarms=false,
+            false_alarms_per_hour=false / duration * 3600,
+            false_alarms_per_hour_upper_95=rate_upper_bound(false, duration),
+        )
     return {"alarms_on_log": out}
 
 

@@ -208,3 +208,18 @@ def test_calibration_with_friction_compensation_takes_the_friction_out(planar_2r
     # without the compensation these small thresholds see the friction as contacts
     fa_wrong = ob.false_alarms_per_hour(held, planar_2r, comp["upper"], comp["lower"], gain=GAIN)
     assert fa_wrong["events"] > fa["events"]
+
+
+@pytest.mark.parametrize("events", [0, 1, 5, 40])
+def test_false_alarm_rate_upper_bound_is_the_poisson_bound(events):
+    """rate_upper_bound is the rate λ at which seeing <= events in the duration has
+    probability 5 % (Poisson); none in an hour bounds it by -ln 0.05 ≈ 3.0 per hour."""
+    from scipy.stats import poisson
+
+    from observers.calibration import rate_upper_bound
+
+    duration = 1800.0
+    lam = rate_upper_bound(events, duration) * duration / 3600.0  # expected count
+    assert poisson.cdf(events, lam) == pytest.approx(0.05, rel=1e-9)
+    if events == 0:
+        assert rate_upper_bound(0, 3600.0) == pytest.approx(-np.log(0.05), rel=1e-12)
