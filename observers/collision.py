@@ -72,6 +72,7 @@ __all__ = [
     "CONSISTENCY",
     "BASELINE_S",
     "CHANGE_SHARE",
+    "MERGE_S",
     "pre_event_baseline",
     "SMOOTHING_S",
     "RELEASE_S",
@@ -527,11 +528,20 @@ def contact_joints(over, r, baseline=None, lower=None) -> np.ndarray:
     return np.flatnonzero(keep)
 
 
+#: Two contacts separated by less than this [s] (from one's release to the next's
+#: detection) are one event: a contact's decaying residual hovering at a threshold in
+#: sensor noise re-triggers within milliseconds (a double event per push on the noisy
+#: planar bag of tests/test_observe_real.py). The campaigns' alarm hold
+#: (``sims.campaigns.ALARM_HOLD_S``) is the same 50 ms. The per-sample ``collision``
+#: flag (what a reaction uses) is not delayed by it.
+MERGE_S = 0.05
+
+
 class _EventRecorder:
     """The events of a run from its per-sample detector outputs.
 
-    Only the samples in contact and the first sample after each contact decide the
-    events; they are kept (one at a time from the Python loop, :meth:`record`; as
+    Only the samples in contact and the samples within :data:`MERGE_S` after each
+    release decide the events (contacts closer than that are merged); they are kept (one at a time from the Python loop, :meth:`record`; as
     arrays after a compiled run, :meth:`record_rows`) and turned into
     :class:`CollisionEvent` s by :meth:`events`, vectorised over each contact.
     """
@@ -544,6 +554,7 @@ class _EventRecorder:
         self.onset = onset
         self._blocks: list[tuple] = []
         self._in_contact = False
+        self._released = -np.inf  # time of the last release
         self._recent: list[tuple[float, np.ndarray]] = []  # (t, r) of the last BASELINE_S
 
     def _remember(self, t, r) -> np.ndarray:
@@ -557,7 +568,9 @@ class _EventRecorder:
         """One sample: t [s], in contact, joints over (bool, n), isolated joint, r [N·m],
         F̂ [N] and cond (None without identification), fault (bool, n, or None)."""
         base = self._remember(t, r)
-        if not (in_contact or self._in_contact):
+        if self._in_contact and not in_contact:
+            self._released = float(t)
+        if not (in_contact or self._in_contact or t - self._released < MERGE_S):
             return
         self._in_contact = bool(in_contact)
         if not in_contact:
@@ -577,8 +590,13 @@ class _EventRecorder:
         rows out of contact other than the first after a contact are dropped."""
         contact = np.asarray(contact, dtype=bool)
         prev = np.r_[self._in_contact, contact[:-1]] if contact.size else contact
-        keep = contact | prev
         t, r = np.asarray(t, dtype=float), np.asarray(r, dtype=float)
+        # time of the latest release at or before each row (rows within MERGE_S kept)
+        rel = np.where(prev & ~contact, t, -np.inf)
+        rel = np.maximum.accumulate(np.r_[self._released, rel])[1:] if t.size else rel
+        keep = contact | prev | (t - rel < MERGE_S)
+        if t.size:
+            self._released = float(rel[-1])
         # the baseline of each event's first row, from this block and the kept tail
         tt = np.r_[[s for s, _ in self._recent], t]
         rr = np.vstack([x for _, x in self._recent] + [r]) if self._recent else r
@@ -615,7 +633,16 @@ class _EventRecorder:
         contact = rows["contact"]
         edges = np.diff(np.r_[0, contact.astype(np.int8), 0])
         starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-        return [self._event(rows, a, b) for a, b in zip(starts, ends, strict=True)]
+        t = rows["t"]
+        dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+        spans: list[list[int]] = []
+        for a, b in zip(starts, ends, strict=True):
+            # released at row b-1's successor: merged when the next detection comes soon
+            if spans and spans[-1][1] < t.size and t[a] - t[spans[-1][1]] < MERGE_S - 0.5 * dt:
+                spans[-1][1] = int(b)
+            else:
+                spans.append([int(a), int(b)])
+        return [self._event(rows, a, b) for a, b in spans]
 
     def _event(self, rows, a, b) -> CollisionEvent:
         """The event of the in-contact rows a..b-1 (released at row b, if kept)."""

@@ -97,7 +97,13 @@ from fjr_pin.loop.protocols import Measurement, StepData
 from fjr_pin.loop.simulation import DEFAULT_INTEGRATOR, INTEGRATORS
 from fjr_pin.physics.friction import LuGre
 from observers import FirstOrderFrictionObserver, MomentumObserver, joint_links
-from observers.collision import ONSET_WINDOW, contact_joints, onset_end, pre_event_baseline
+from observers.collision import (
+    MERGE_S,
+    ONSET_WINDOW,
+    contact_joints,
+    onset_end,
+    pre_event_baseline,
+)
 from observers.friction_observers import first_order_kernel
 from observers.momentum import momentum_kernel
 
@@ -131,8 +137,9 @@ THRESHOLD_SCALES = tuple(float(2.0 ** (k / 4)) for k in range(-8, 25))
 DEFAULT_SCALE = 1.0
 #: A contact counts as detected when the first crossing comes within this of the onset [s].
 DETECTION_WINDOW_S = 0.05
-#: An alarm ends once every residual has stayed under its threshold this long [s].
-ALARM_HOLD_S = 0.05
+#: An alarm ends once every residual has stayed under its threshold this long [s]: the
+#: detector's event merge (observers.collision.MERGE_S), so the two count alike.
+ALARM_HOLD_S = MERGE_S
 # SENSOR_NOISE (the sensor noise at noise=1) is the collision scenario's, from _common.
 #: Lower bound of a base threshold [N·m] (a joint whose residual is at round-off level).
 THRESHOLD_FLOOR = 1e-3

@@ -130,9 +130,10 @@ def test_replayed_residuals_follow_eq_40_and_42_and_equal_the_loop():
 
 
 def test_detector_statistics_equal_detect_collisions_sample_by_sample():
-    """With a hold of one sample the vectorised statistics are the detector without
-    hysteresis: first event after the onset (time, isolated joint) and the number of
-    events before it, as observers.detect_collisions finds them, at every scale."""
+    """The vectorised statistics are the detector without hysteresis, its events merged
+    over the same 50 ms hold: first event after the onset (time, isolated joint) and
+    the number of events before it, as observers.detect_collisions finds them, at
+    every scale."""
     rng = np.random.default_rng(5)
     dt, n, N = 1e-3, 4, 1200
     t = np.arange(N) * dt
@@ -140,7 +141,7 @@ def test_detector_statistics_equal_detect_collisions_sample_by_sample():
     r[700:900, :3] += np.linspace(0, 3, 200)[:, None] * np.array([1.0, -0.5, 0.8])
     c = np.array([0.5, 0.4, 0.6, 0.3])
     onset = 0.7
-    stats = C.residual_statistics(r, c, t, onset, hold_s=dt)
+    stats = C.residual_statistics(r, c, t, onset)
     for i, s in enumerate(C.THRESHOLD_SCALES):
         res = fp.SimResult(t, {"q": np.zeros((N, n)), "dq": np.zeros((N, n)), "mo.r": r})
         events = detect_collisions(res, s * c)
@@ -149,8 +150,10 @@ def test_detector_statistics_equal_detect_collisions_sample_by_sample():
         # an event running through the onset is cut there by the statistics
         running = bool(before) and (before[-1].t_release is None or before[-1].t_release > onset)
         assert stats["false_alarms"][i] == len(before), s
-        if running:
-            assert stats["delay_s"][i] == pytest.approx(0.0, abs=1e-12)
+        if running:  # the statistics start a new alarm at the first sample over from the onset
+            k_on = int(np.searchsorted(t, onset - 1e-12))
+            first = np.flatnonzero((np.abs(r[k_on:]) > s * c).any(axis=1))
+            assert stats["delay_s"][i] == pytest.approx(t[k_on + first[0]] - onset, abs=1e-12)
             continue
         if after:
             assert stats["delay_s"][i] == pytest.approx(after[0].t_detect - onset, abs=1e-12)

@@ -232,3 +232,26 @@ def test_the_force_point_of_every_link_has_a_lever_about_its_joint(name):
         lever_com = np.linalg.norm(np.asarray(arm.point_jacobian(q, link, c))[:3, k])
         assert lever >= 0.02, (name, link, lever)
         assert lever >= lever_com - 1e-12, (name, link, lever, lever_com)
+
+
+def test_a_decay_that_hovers_at_the_threshold_is_one_event_a_later_push_another():
+    """A contact's residual decays through its threshold in sensor noise: it dips under
+    and back over for a few ms (re-triggers) — one contact, one event (MERGE_S); a push
+    0.2 s later is a second event. The per-sample flag still drops at each dip."""
+    from observers.collision import MERGE_S
+
+    t = np.arange(int(0.8 / DT) + 1) * DT
+    R = _step_residual(lambda s: np.array([2.0]), t, 0.1, 0.3, noise=0.0, seed=0)
+    R += _step_residual(lambda s: np.array([2.0]), t, 0.5, 0.6, noise=0.0, seed=0)
+    k_dip = np.flatnonzero((t > 0.3) & (np.abs(R[:, 0]) < 0.5))[0]  # first under 0.5
+    R[k_dip : k_dip + 3, 0] = 0.3  # chatter: under the threshold for 3 ms ...
+    R[k_dip + 3 : k_dip + 6, 0] = 0.7  # ... and back over it
+    res = fp.SimResult(t=t, signals={"mo.r": R, "q": np.zeros((t.size, 1))})
+    events = ob.detect_collisions(res, 0.5, "mo.r")
+    assert len(events) == 2, [(e.t_detect, e.t_release) for e in events]
+    first, second = events
+    assert first.t_detect == pytest.approx(
+        0.1 + DT * np.ceil(np.log(4 / 3) / (K_O * DT)), abs=1.5 * DT
+    )
+    assert first.t_release > t[k_dip + 5] and second.t_detect > 0.5
+    assert 0.5 - first.t_release > MERGE_S
