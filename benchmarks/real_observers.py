@@ -181,7 +181,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     contacts = _contacts(arm, 20.0, args.contacts, np.random.default_rng(args.seed + 7))
     paths = {}
-    for name, seed, dur, cs in (("free", 1, 30.0, ()), ("held_out", 2, 30.0, ()),
+    for name, seed, dur, cs in (("free", 1, 30.0, ()), ("held_out", 2, 120.0, ()),
                                 ("contact", 3, 20.0, contacts)):  # fmt: skip
         paths[name] = make_log(arm, model, args.seed * 10 + seed, dur, cs).save(
             out / f"{name}.parquet"

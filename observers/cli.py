@@ -96,9 +96,10 @@ def run_observe(args: argparse.Namespace) -> int:
 
     spec = _observe_spec(args)
     res, events, ev_rows, arrows = _replay_log(spec)
-    metrics = _metrics(spec, res, events)
+    plain = _uncompensated_residual(spec)
+    metrics = _metrics(spec, res, events, plain)
     spec.out_dir.mkdir(parents=True, exist_ok=True)
-    files = _write_figures(spec, res, events, arrows, playback=not args.no_playback)
+    files = _write_figures(spec, res, events, arrows, not args.no_playback, plain)
     files.update(_franka_figure(spec, res))
     if getattr(args, "calibrate", None) is not None:
         files["thresholds"] = "thresholds.json"
@@ -395,9 +396,21 @@ def _force_note(cond) -> dict:
     return {"force_identifiable": ok, "force_note": note}
 
 
-def _metrics(spec: _ObserveSpec, res, events) -> dict:
+def _uncompensated_residual(spec: _ObserveSpec):
+    """With --friction: the residual of the same observer without the friction taken
+    out (for the plot and the summary's comparison); else None."""
+    if spec.friction == (None, None):
+        return None
+    import observers as ob
+
+    mo = ob.MomentumObserver(spec.arm, spec.log.dt, spec.gain, torque=spec.torque)
+    return ob.replay(spec.log, spec.arm, [mo])["mo.r"]
+
+
+def _metrics(spec: _ObserveSpec, res, events, plain=None) -> dict:
     """Counts, peak residual, contact share and, when the log has τ_ext, the residual's
-    RMS error against it [N·m]."""
+    RMS error against it [N·m]; with friction compensation, the RMS and peak of the
+    residual with and without it (per joint)."""
     import numpy as np
 
     r = res["mo.r"]
@@ -413,10 +426,20 @@ def _metrics(spec: _ObserveSpec, res, events) -> dict:
     if spec.log.tau_ext is not None:
         err = r - np.asarray(spec.log.tau_ext)
         metrics["residual_rms_error_vs_tau_ext"] = float(np.sqrt(np.mean(err**2)))
+    if plain is not None:
+        plain = np.asarray(plain)
+        metrics["friction_compensation"] = {
+            "rms_with": np.sqrt(np.mean(np.asarray(r) ** 2, axis=0)).tolist(),
+            "rms_without": np.sqrt(np.mean(plain**2, axis=0)).tolist(),
+            "peak_with": np.abs(r).max(axis=0).tolist(),
+            "peak_without": np.abs(plain).max(axis=0).tolist(),
+        }
     return metrics
 
 
-def _write_figures(spec: _ObserveSpec, res, events, arrows: dict, playback: bool) -> dict:
+def _write_figures(
+    spec: _ObserveSpec, res, events, arrows: dict, playback: bool, plain=None
+) -> dict:
     """residuals.png, forces.png and (``playback``) playback.html; returns their names."""
     import numpy as np
 
@@ -430,7 +453,9 @@ def _write_figures(spec: _ObserveSpec, res, events, arrows: dict, playback: bool
         out_dir / "residuals.png",
         thresholds=spec.upper,
         detections=[e.t_detect for e in events],
-        title="Momentum residual (replayed on the log)",
+        title="Momentum residual (replayed on the log)"
+        + (", identified friction taken out" if plain is not None else ""),
+        compare=None if plain is None else (plain, "without friction compensation"),
     )
     files["residuals"] = "residuals.png"
     items = []

@@ -223,3 +223,40 @@ def test_false_alarm_rate_upper_bound_is_the_poisson_bound(events):
     assert poisson.cdf(events, lam) == pytest.approx(0.05, rel=1e-9)
     if events == 0:
         assert rate_upper_bound(0, 3600.0) == pytest.approx(-np.log(0.05), rel=1e-12)
+
+
+def test_observe_with_friction_plots_and_summarises_the_residual_with_and_without(
+    planar_2r, tmp_path, capsys
+):
+    """observe --friction FILE: the residual with the friction taken out is the one the
+    detector sees, the one without is drawn beside it and summarised (RMS and peak per
+    joint); calibrated with --friction, the thresholds are the compensated ones."""
+    friction = [fp.Sigmoid(phi1=3.0, phi2=20.0, phi3=0.0)] * 2
+    free = _link_friction_log(planar_2r, 1, friction).save(tmp_path / "free.csv")
+    run = _link_friction_log(planar_2r, 2, friction).save(tmp_path / "run.csv")
+    fj = {
+        "side": "link",
+        "joints": [{"name": n, "law": "sigmoid", "model": "Sigmoid", "offset": 0.0,
+                    "params": {"phi1": 3.0, "phi2": 20.0, "phi3": 0.0}}
+                   for n in planar_2r.joint_names],
+    }  # fmt: skip
+    (tmp_path / "friction.json").write_text(json.dumps(fj))
+    out = tmp_path / "obs"
+    argv = [
+        "observe",
+        str(run),
+        "--robot",
+        "planar_2r",
+        "--friction",
+        str(tmp_path / "friction.json"),
+    ]
+    argv += ["--calibrate", str(free), "--out", str(out), "--no-playback"]
+    assert main(argv) == 0
+    capsys.readouterr()
+    s = _strict((out / "summary.json").read_text())
+    fc = s["metrics"]["friction_compensation"]
+    # the ±1.5 N·m friction is in the uncompensated residual, the noise only in the other
+    assert min(fc["rms_without"]) > 1.0 and max(fc["rms_with"]) < 0.1
+    assert max(s["upper"]) < 0.2 and s["alarms_on_log"]["events"] == 0
+    assert json.loads((out / "thresholds.json").read_text())["friction_compensated"] is True
+    assert (out / "residuals.png").stat().st_size > 10_000

@@ -212,8 +212,11 @@ def residuals(
     truth_key: str | None = "tau_ext",
     detections: Sequence[float] = (),
     title: str = "Momentum residual",
+    compare=None,
 ) -> Path:
-    """Residual per joint with ± thresholds, the contact window and detection times."""
+    """Residual per joint with ± thresholds, the contact window and detection times;
+    ``compare`` = (array (N, n), label) draws a second residual beside it (e.g. the
+    residual without friction compensation)."""
     plt = _plt()
     r = result[residual_key]
     n = r.shape[1]
@@ -229,6 +232,9 @@ def residuals(
                 alpha=0.35,
                 label="true τ_ext" if i == 0 else None,
             )
+        if compare is not None:
+            ax.plot(result.t, np.asarray(compare[0])[:, i], color="tab:orange", lw=0.9, alpha=0.8,
+                    label=compare[1] if i == 0 else None)  # fmt: skip
         ax.plot(result.t, r[:, i], color="tab:blue", lw=1.2, label="residual r" if i == 0 else None)
         if thr is not None:
             ax.axhline(
