@@ -316,6 +316,25 @@ class MomentumObserver:
         self._k = step.k
         return self._out
 
+    def hold_residual(self, step: StepData) -> Mapping[str, np.ndarray]:
+        """:meth:`update` at a sample with no data of its own (inside a log's gap, where
+        the signals are interpolated): the residual is held at its previous value,
+        p̂_k = p_k − r_{k−1}/K_d. Integrating Cᵀq̇ − g + τ over a straight-line
+        interpolation of a 0.1 s gap on a moving panda made a jump of several
+        thresholds (a false collision); holding r carries an ongoing contact across."""
+        if self._k is not None and step.k == self._k:
+            return self._out
+        n = self.nv
+        a_p, a_r, *_ = momentum_state_layout(n)
+        r_prev = self._st[a_r : a_r + n].copy() if self._k is not None else np.zeros(n)
+        out = dict(self.update(step))
+        p_hat = np.asarray(out["p"], dtype=float) - r_prev / self._Kd
+        self._st[a_p : a_p + n] = p_hat
+        self._st[a_r : a_r + n] = r_prev
+        out["r"], out["p_hat"] = r_prev.copy(), p_hat.copy()
+        self._out = out
+        return out
+
     def compiled_spec(self):
         """(kernel, par, st, output names) for the compiled loop (:mod:`fjr_pin.loop.fast`).
 

@@ -174,6 +174,7 @@ def _run_log(log: RobotLog, arm, observers: list, names: list, progress: bool) -
     """Every observer output over the log, ``"<name>.<key>"`` -> (N, ...) array: the loop's
     steps 1-3 at each sample (``reset`` at k = 0, then ``update``)."""
     n, N, dt, flexible = log.n, log.N, log.dt, log.flexible
+    in_gap = log.gap_mask()  # the samples interpolated over a gap, and its two ends
     rec: dict[str, np.ndarray] = {}
     tau_prev = np.zeros(n)
     empty = (None, None, None)
@@ -199,6 +200,11 @@ def _run_log(log: RobotLog, arm, observers: list, names: list, progress: bool) -
             if k == 0:
                 for o in observers:
                     o.reset(step)
+            elif in_gap[k]:  # no data here: the momentum residuals hold their value
+                for o in observers:
+                    m = o.observer if isinstance(o, CollisionDetector) else o
+                    if isinstance(m, MomentumObserver):
+                        m.hold_residual(step)
             for o, name in zip(observers, names, strict=True):
                 for key, value in o.update(step).items():
                     full = f"{name}.{key}"

@@ -260,3 +260,27 @@ def test_observe_with_friction_plots_and_summarises_the_residual_with_and_withou
     assert max(s["upper"]) < 0.2 and s["alarms_on_log"]["events"] == 0
     assert json.loads((out / "thresholds.json").read_text())["friction_compensated"] is True
     assert (out / "residuals.png").stat().st_size > 10_000
+
+
+def test_a_gap_in_the_log_does_not_make_a_collision(planar_2r):
+    """Two dropped stretches (50 and 200 ms) of a contact-free log: the log interpolates
+    straight across them, which is not the motion, so integrating the momentum balance
+    there would make the residual jump; replay holds r at its last value over each gap
+    (constant there) and it stays at the noise level of the gap-free log."""
+    friction = [fp.Sigmoid(phi1=3.0, phi2=20.0, phi3=0.0)] * 2
+    full = _link_friction_log(planar_2r, 4, friction)
+    t = full.t
+    keep = ~(((t > 1.0) & (t < 1.05)) | ((t > 2.0) & (t < 2.2)))
+    log = fp.RobotLog(t=t[keep], q=full.q[keep], dq=full.dq[keep], tau_J=full.tau_J[keep],
+                      robot="planar_2r")  # fmt: skip
+    assert len(log.meta["gaps"]) == 2
+    r_full = ob.replay(full, planar_2r, [ob.MomentumObserver(planar_2r, full.dt, GAIN)],
+                       friction=friction)["mo.r"]  # fmt: skip
+    r = ob.replay(log, planar_2r, [ob.MomentumObserver(planar_2r, log.dt, GAIN)],
+                  friction=friction)["mo.r"]  # fmt: skip
+    inside = log.gap_mask()
+    for t0, length in log.meta["gaps"]:
+        sel = (log.t >= t0) & (log.t <= t0 + length)
+        assert np.ptp(r[sel], axis=0).max() == 0.0  # held
+    assert np.abs(r).max() < 1.5 * np.abs(r_full).max()
+    assert inside.sum() > 0.2 / log.dt
