@@ -2,7 +2,9 @@
 
 Independent references: ``computeCoriolisMatrix`` (its C satisfies Ṁ = C + Cᵀ, so
 Cᵀq̇ is the same for every such C), ``rnea(q, q̇, 0)`` − g for C q̇, and
-``computeGeneralizedGravity``; on every arm of ``available_robots()``, the panda
+``computeGeneralizedGravity``; p = M q̇ from the recursion's own subtree momenta
+(p_i = S_i · h_i, against ``crba``) and the arm's total momentum against
+``computeCentroidalMomentum``; on every arm of ``available_robots()``, the panda
 with its (prismatic) fingers free — a tree — and a URDF with unaligned revolute and
 prismatic joints of every axis. And against theory: the report's 2R closed form,
 and Cᵀq̇ = ∂T/∂q by central differences.
@@ -16,7 +18,7 @@ import pytest
 
 import fjr_pin as fp
 from fjr_pin import RobotArm
-from fjr_pin.model.kinetics import ArmKinetics
+from fjr_pin.model.kinetics import _W_H, _W_S, _W_STRIDE, ArmKinetics
 
 N_STATES = 1000
 REL = 1e-12
@@ -67,37 +69,57 @@ def _rel(a, b, scale=None):
 
 @pytest.mark.parametrize("label, build", _arms(), ids=[a[0] for a in _arms()])
 def test_matches_pinocchio_on_random_states(label, build):
+    """C q̇, Cᵀq̇, g and the momenta of the recursion against Pinocchio, 1,000 states.
+
+    The momenta: Cᵀq̇ is built from h_i, the spatial momentum of joint i's subtree
+    (world frame, world origin). Their projections on the joint axes are the
+    generalized momentum, p_i = S_i · h_i = (M q̇)_i (row i of M q̇ = Σ_j S_iᵀ I_j v_j
+    over the bodies j the joint carries), checked against ``crba``; and the momenta of
+    the root subtrees add up to the arm's total momentum, checked against
+    ``computeCentroidalMomentum`` (an independent pass: hg about the centre of mass,
+    moved here to the world origin, h_ang = hg_ang + c × hg_lin).
+    """
     arm = build()
     model, data = arm.model, arm.data
+    n = arm.nv
     kin = ArmKinetics(model)
     rng = np.random.default_rng(24)
     kinds = {model.joints[i].shortname() for i in range(1, model.njoints)}
-    worst = np.zeros(4)
+    roots = [i for i in range(n) if model.parents[i + 1] == 0]
+    worst = np.zeros(6)
     for _ in range(N_STATES):
         q = arm.random_configuration(rng)
-        v = rng.normal(0.0, 2.0, arm.nv)
+        v = rng.normal(0.0, 2.0, n)
         c_dq, ct_dq, g = kin(q, v)
+        work = kin.work.reshape(n, _W_STRIDE)  # the pass's rows, left by the call above
+        S, h = work[:, _W_S : _W_S + 6], work[:, _W_H : _W_H + 6]
         C = pin.computeCoriolisMatrix(model, data, q, v)
         g_ref = pin.computeGeneralizedGravity(model, data, q).copy()
-        nle = pin.rnea(model, data, q, v, np.zeros(arm.nv)).copy()
+        nle = pin.rnea(model, data, q, v, np.zeros(n)).copy()
         M = pin.crba(model, data, q)
         M = np.triu(M) + np.triu(M, 1).T
-        p = M @ v
+        pin.computeCentroidalMomentum(model, data, q, v)
+        hg, com = data.hg, data.com[0]
+        h_total = np.r_[hg.linear, hg.angular + np.cross(com, hg.linear)]
+        scale = np.linalg.norm(C, 2) * np.linalg.norm(v)
         worst = np.maximum(
             worst,
             [
-                _rel(ct_dq, C.T @ v, np.linalg.norm(C, 2) * np.linalg.norm(v)),
-                _rel(c_dq, C @ v, np.linalg.norm(C, 2) * np.linalg.norm(v)),
+                _rel(ct_dq, C.T @ v, scale),
+                _rel(c_dq, C @ v, scale),
                 _rel(c_dq + g, nle),
                 _rel(g, g_ref),
+                _rel(np.einsum("ij,ij->i", S, h), M @ v),
+                _rel(h[roots].sum(axis=0), h_total),
             ],
         )
-        assert np.isfinite(p).all()
-    print(f"{label}: worst relative errors Cᵀq̇, C q̇, C q̇ + g, g = {worst}")
+    print(f"{label}: worst relative errors Cᵀq̇, C q̇, C q̇ + g, g, p, h = {worst}")
     assert worst[0] < REL, f"{label} {sorted(kinds)}: Cᵀq̇ off by {worst[0]:.2e} (relative)"
     assert worst[1] < REL, f"{label}: C q̇ off by {worst[1]:.2e}"
     assert worst[2] < REL, f"{label}: C q̇ + g against rnea off by {worst[2]:.2e}"
     assert worst[3] < REL, f"{label}: g off by {worst[3]:.2e}"
+    assert worst[4] < REL, f"{label}: p = S·h against crba(q) q̇ off by {worst[4]:.2e}"
+    assert worst[5] < REL, f"{label}: total momentum against pinocchio's off by {worst[5]:.2e}"
 
 
 def test_mixed_arm_has_every_accepted_joint_type():
