@@ -482,7 +482,7 @@ def _replay(arm, plant, config: CampaignConfig, meas: Measurement, tau_m: np.nda
     dq_meas = np.ascontiguousarray(meas.dq, dtype=float)
     for k in range(N):
         Ms[k] = pin.crba(model, data, q_meas[k])
-        kin.into(q_meas[k], dq_meas[k], Cs[k, 0], Cs[k, 1], gs[k])
+    kin.rows_into(q_meas, dq_meas, Cs, gs)  # the kernel of kin.into, row after row
     T0 = arm.terms_unchecked(meas.q[0], meas.dq[0])
     m0 = Measurement(
         float(meas.t[0]), meas.q[0], meas.dq[0], meas.theta[0], meas.dtheta[0], meas.tau_j[0]

@@ -247,17 +247,22 @@ class Sensors:
             noise[:, c * n : (c + 1) * n] = np.reshape(draws[name], (N, n))
         par = self.parameters(n, flexible)
         hist = np.zeros((self.max_delay() + 1, len(names) * n))
-        true_k = np.empty(len(names) * n)
         Y = np.empty((N, len(names) * n))
-        for k in range(N):
-            for s, x in enumerate(X):
-                true_k[s * n : (s + 1) * n] = x[k]
-            sense_into(k, n, true_k, par, hist, noise[k], Y[k])
+        _sense_log(n, np.hstack(X), par, hist, noise, Y)
         values = {
             name: Y[:, s * n : (s + 1) * n].reshape(np.shape(getattr(true, name))).copy()
             for s, name in enumerate(names)
         }
         return Measurement(t=true.t, **values)
+
+
+@njit(cache=True)
+def _sense_log(n, true, par, hist, noise, out):
+    """:func:`sense_into` over a whole log, sample after sample (row k of ``true``
+    (N, S·n), ``noise`` and ``out`` = sample k): one compiled loop instead of N calls
+    from Python, the same kernel and the same numbers."""
+    for k in range(true.shape[0]):
+        sense_into(k, n, true[k], par, hist, noise[k], out[k])
 
 
 def _per_joint(v, n: int, name: str) -> np.ndarray:

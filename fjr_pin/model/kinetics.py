@@ -31,7 +31,13 @@ import numpy as np
 from numba import njit
 from numba.extending import register_jitable
 
-__all__ = ["ArmKinetics", "KIN_STRIDE", "coriolis_gravity_into", "kinetics_work_size"]
+__all__ = [
+    "ArmKinetics",
+    "KIN_STRIDE",
+    "coriolis_gravity_into",
+    "coriolis_gravity_rows_into",
+    "kinetics_work_size",
+]
 
 #: Per joint in the constants table: parent row (−1: the world), kind (0 revolute,
 #: 1 prismatic), placement rotation (9, row-major) and translation (3) in the parent
@@ -112,6 +118,12 @@ class ArmKinetics:
     def into(self, q, v, c_dq, ct_dq, g) -> None:
         """C q̇, Cᵀq̇, g at (q, q̇) into the three n-vectors (float64, contiguous)."""
         coriolis_gravity_into(self.table, self.gravity, q, v, self.work, c_dq, ct_dq, g)
+
+    def rows_into(self, q, v, cc, g) -> None:
+        """:meth:`into` at every row of q, q̇ (N, n), in one compiled loop: C q̇ and
+        Cᵀq̇ into ``cc[k, 0]``, ``cc[k, 1]`` (cc: (N, 2, n)), g into ``g[k]`` (N, n); all
+        float64 C-contiguous. The same kernel as :meth:`into`, so the same numbers."""
+        coriolis_gravity_rows_into(self.table, self.gravity, q, v, self.work, cc, g)
 
     def __call__(self, q, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(C q̇ [N·m], Cᵀq̇ [N·m], g [N·m]) at (q [rad or m], q̇ [rad/s or m/s]), new arrays."""
@@ -290,3 +302,11 @@ def coriolis_gravity_into(T, g0, q, v, W, c_dq, ct_dq, g):
             for k in range(3):
                 W[pb + _W_MC + k] += W[b + _W_MC + k]
             W[pb + _W_M] += m
+
+
+@njit(cache=True)
+def coriolis_gravity_rows_into(T, g0, Q, V, W, CC, G):
+    """:func:`coriolis_gravity_into` at every row k of Q, V (N, n): C q̇, Cᵀq̇ into
+    CC[k, 0], CC[k, 1] (CC: (N, 2, n)) and g into G[k] (e.g. over a recorded log)."""
+    for k in range(Q.shape[0]):
+        coriolis_gravity_into(T, g0, Q[k], V[k], W, CC[k, 0], CC[k, 1], G[k])
