@@ -541,6 +541,30 @@ def _events(over: np.ndarray, hold: int) -> tuple[np.ndarray, np.ndarray]:
     return idx[np.r_[True, gap]], idx[np.r_[gap, True]]
 
 
+def _alarm_starts(over: np.ndarray, hold: int) -> np.ndarray:
+    """Per row of a boolean (S, N) matrix, the samples where an alarm of :func:`_events`
+    starts: over, with no sample over in the ``hold`` samples before it."""
+    S, N = over.shape
+    count = np.zeros((S, N + 1), dtype=np.int64)
+    np.cumsum(over, axis=1, out=count[:, 1:])
+    k = np.arange(N)
+    return over & (count[:, k] == count[:, np.maximum(k - hold, 0)])
+
+
+def _first_alarms(over: np.ndarray, hold: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of a boolean (S, N) matrix, (first, last) sample of its first alarm
+    (:func:`_events`' first event; −1, −1 for a row never over)."""
+    S, N = over.shape
+    first, last = np.full(S, -1, dtype=np.int64), np.full(S, -1, dtype=np.int64)
+    if N == 0:
+        return first, last
+    rows = over.any(axis=1)
+    in_first = over & (np.cumsum(_alarm_starts(over, hold), axis=1) == 1)
+    first[rows] = over[rows].argmax(axis=1)
+    last[rows] = N - 1 - in_first[rows, ::-1].argmax(axis=1)
+    return first, last
+
+
 def residual_statistics(
     r: np.ndarray,
     thresholds: np.ndarray,
@@ -571,22 +595,25 @@ def residual_statistics(
     u = A.max(axis=1)
     k_on = int(np.searchsorted(t, onset_s - 1e-12))
     pre, post, A_post = u[:k_on], u[k_on:], A[k_on:]
-    alarms = np.zeros(len(scales), dtype=np.int64)
+    # the detector at every scale at once: rows = scales (the same comparisons, the same
+    # alarms as _events on each row, tests/test_campaign.py)
+    alarms = _alarm_starts(pre[None, :] > scales[:, None], hold).sum(axis=1).astype(np.int64)
     delay = np.full(len(scales), np.nan)
     iso = np.full(len(scales), -1, dtype=np.int64)
-    for i, s in enumerate(scales):
-        alarms[i] = len(_events(pre > s, hold)[0])
-        first, last = _events(post > s, hold)
-        if len(first):
-            k0, k1 = int(first[0]), int(last[0])
-            delay[i] = t[k_on + k0] - onset_s
-            # isolation from the alarm's onset window (observers.collision.onset_end),
-            # not its whole span: a release transient must not move it (issue 21)
-            seg = slice(k_on + k0, k_on + k1 + 1)
-            e = onset_end(t[seg], r[seg], ONSET_WINDOW)
-            # in contact: over the lower level (ISOLATION_LOWER x the threshold)
-            joints = contact_joints(A_post[k0 : k0 + e] > ISOLATION_LOWER * s, r[seg][:e])
-            iso[i] = int(joints.max()) if joints.size else -1
+    first, last = _first_alarms(post[None, :] > scales[:, None], hold)
+    windows = {}  # (k0, k1) -> onset window rows: one per distinct first alarm
+    for i in np.flatnonzero(first >= 0):
+        k0, k1 = int(first[i]), int(last[i])
+        delay[i] = t[k_on + k0] - onset_s
+        # isolation from the alarm's onset window (observers.collision.onset_end),
+        # not its whole span: a release transient must not move it (issue 21)
+        seg = slice(k_on + k0, k_on + k1 + 1)
+        if (k0, k1) not in windows:
+            windows[k0, k1] = onset_end(t[seg], r[seg], ONSET_WINDOW)
+        e = windows[k0, k1]
+        # in contact: over the lower level (ISOLATION_LOWER x the threshold)
+        joints = contact_joints(A_post[k0 : k0 + e] > ISOLATION_LOWER * scales[i], r[seg][:e])
+        iso[i] = int(joints.max()) if joints.size else -1
     return {
         "peak_before": float(pre.max()) if len(pre) else 0.0,
         "peak_after": float(post.max()) if len(post) else 0.0,

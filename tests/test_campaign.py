@@ -163,6 +163,41 @@ def test_detector_statistics_equal_detect_collisions_sample_by_sample():
     assert len(set(stats["isolated_joint"]) - {-1}) >= 2
 
 
+def _alarms_sample_by_sample(over, hold):
+    """The hold rule as a detector runs it online: an alarm starts on a sample over
+    threshold while none is on, and ends after ``hold`` consecutive samples under it.
+    Returns (start samples, (first, last) over-threshold sample of the first alarm)."""
+    on, under, starts, first = False, 0, [], None
+    for k, o in enumerate(over):
+        if o:
+            if not on:
+                starts.append(k)
+            on, under = True, 0
+            if len(starts) == 1:
+                first = (starts[0], k)
+        elif on:
+            under += 1
+            on = under < hold
+    return starts, first if first is not None else (-1, -1)
+
+
+def test_vectorised_alarms_follow_the_hold_rule_sample_by_sample():
+    """The statistics' alarms at every scale at once (a row per scale) equal an online
+    detector with the alarm hold, sample by sample: their starts (false alarms count
+    them) and the span of the first alarm (delay and isolation come from it)."""
+    rng = np.random.default_rng(11)
+    for hold in (1, 2, 5, 50):
+        for N in (0, 1, 7, 300):
+            # bursts: sparse and dense rows, so that gaps of about `hold` occur
+            over = rng.random((9, N)) < rng.uniform(0.0, 0.6, (9, 1))
+            starts = C._alarm_starts(over, hold)
+            first, last = C._first_alarms(over, hold)
+            for row in range(over.shape[0]):
+                ref_starts, (f, l_) = _alarms_sample_by_sample(over[row], hold)
+                assert np.flatnonzero(starts[row]).tolist() == ref_starts, (hold, N, row)
+                assert (first[row], last[row]) == (f, l_), (hold, N, row)
+
+
 def test_metrics_from_a_hand_made_table():
     """detection within 50 ms, false alarms per contact-free hour, isolation, AUC."""
     S = len(C.THRESHOLD_SCALES)
