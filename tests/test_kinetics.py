@@ -18,7 +18,14 @@ import pytest
 
 import fjr_pin as fp
 from fjr_pin import RobotArm
-from fjr_pin.model.kinetics import _W_H, _W_S, _W_STRIDE, ArmKinetics
+from fjr_pin.model.kinetics import (
+    _W_H,
+    _W_S,
+    _W_STRIDE,
+    ArmKinetics,
+    coriolis_matrix_after,
+    coriolis_matrix_work_size,
+)
 
 N_STATES = 1000
 REL = 1e-12
@@ -69,7 +76,8 @@ def _rel(a, b, scale=None):
 
 @pytest.mark.parametrize("label, build", _arms(), ids=[a[0] for a in _arms()])
 def test_matches_pinocchio_on_random_states(label, build):
-    """C q̇, Cᵀq̇, g and the momenta of the recursion against Pinocchio, 1,000 states.
+    """C q̇, Cᵀq̇, g, the momenta of the recursion and the matrix C
+    (:func:`coriolis_matrix_after`) against Pinocchio, 1,000 states.
 
     The momenta: Cᵀq̇ is built from h_i, the spatial momentum of joint i's subtree
     (world frame, world origin). Their projections on the joint axes are the
@@ -86,11 +94,14 @@ def test_matches_pinocchio_on_random_states(label, build):
     rng = np.random.default_rng(24)
     kinds = {model.joints[i].shortname() for i in range(1, model.njoints)}
     roots = [i for i in range(n) if model.parents[i + 1] == 0]
-    worst = np.zeros(6)
+    WC = np.empty(coriolis_matrix_work_size(n))
+    worst = np.zeros(7)
+    C_k = np.empty((n, n))
     for _ in range(N_STATES):
         q = arm.random_configuration(rng)
         v = rng.normal(0.0, 2.0, n)
         c_dq, ct_dq, g = kin(q, v)
+        coriolis_matrix_after(kin.table, kin.work, WC, C_k)  # on the work of kin(q, v)
         work = kin.work.reshape(n, _W_STRIDE)  # the pass's rows, left by the call above
         S, h = work[:, _W_S : _W_S + 6], work[:, _W_H : _W_H + 6]
         C = pin.computeCoriolisMatrix(model, data, q, v)
@@ -111,15 +122,22 @@ def test_matches_pinocchio_on_random_states(label, build):
                 _rel(g, g_ref),
                 _rel(np.einsum("ij,ij->i", S, h), M @ v),
                 _rel(h[roots].sum(axis=0), h_total),
+                # C itself (a 1-DOF arm's C is 0: then to 1e-15 of ‖M‖‖q̇‖)
+                _rel(
+                    C_k,
+                    C,
+                    max(np.linalg.norm(C, 2), 1e-3 * np.linalg.norm(M, 2) * np.linalg.norm(v)),
+                ),
             ],
         )
-    print(f"{label}: worst relative errors Cᵀq̇, C q̇, C q̇ + g, g, p, h = {worst}")
+    print(f"{label}: worst relative errors Cᵀq̇, C q̇, C q̇ + g, g, p, h, C = {worst}")
     assert worst[0] < REL, f"{label} {sorted(kinds)}: Cᵀq̇ off by {worst[0]:.2e} (relative)"
     assert worst[1] < REL, f"{label}: C q̇ off by {worst[1]:.2e}"
     assert worst[2] < REL, f"{label}: C q̇ + g against rnea off by {worst[2]:.2e}"
     assert worst[3] < REL, f"{label}: g off by {worst[3]:.2e}"
     assert worst[4] < REL, f"{label}: p = S·h against crba(q) q̇ off by {worst[4]:.2e}"
     assert worst[5] < REL, f"{label}: total momentum against pinocchio's off by {worst[5]:.2e}"
+    assert worst[6] < REL, f"{label}: the Coriolis matrix off by {worst[6]:.2e}"
 
 
 def test_mixed_arm_has_every_accepted_joint_type():
@@ -173,3 +191,22 @@ def test_rows_into_is_into_row_by_row(panda, rng):
         c_dq, ct_dq, g_k = kin(Q[k], V[k])
         assert np.array_equal(cc[k, 0], c_dq) and np.array_equal(cc[k, 1], ct_dq)
         assert np.array_equal(g[k], g_k)
+
+
+@pytest.mark.parametrize(
+    "label, build", _arms()[2:3] + _arms()[-2:], ids=["panda", "tree", "mixed"]
+)
+def test_coriolis_matrix_gives_the_mass_matrix_rate(label, build, rng):
+    """Ṁ = C + Cᵀ (so Ṁ − 2C is skew) with Ṁ = Σ_k ∂M/∂q_k q̇_k by central differences
+    of crba along q̇: the property that defines C up to a skew part, from M alone."""
+    arm = build()
+    kin = ArmKinetics(arm.model)
+    for _ in range(5):
+        q, v = arm.random_configuration(rng), rng.normal(0, 1, arm.nv)
+        eps = 1e-6
+        M_dot = (arm.mass_matrix(q + eps * v) - arm.mass_matrix(q - eps * v)) / (2 * eps)
+        C = kin.coriolis_matrix(q, v)
+        scale = np.linalg.norm(M_dot)
+        assert np.linalg.norm(C + C.T - M_dot) < 1e-7 * scale, label
+        N = M_dot - 2 * C
+        assert np.linalg.norm(N + N.T) < 1e-7 * scale, label
