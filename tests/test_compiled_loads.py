@@ -210,9 +210,12 @@ def test_least_squares_force_against_lapack():
             np.testing.assert_allclose(F, want, rtol=0, atol=tol)
 
 
-def test_a_load_that_reallocates_the_jacobians_is_stopped(panda):
-    """The point loads' kernel reads arm.data.J by address: a Python load that replaces
-    it stops the run, naming the cause, instead of letting the kernel read freed memory."""
+def test_a_load_that_reallocates_arm_data_jacobians_cannot_disturb_the_run(panda):
+    """No Pinocchio pass of the compiled loop leaves joint Jacobians in arm.data (its
+    Coriolis matrix is the kernel's, issue 24), so the point loads' kernel reads those
+    of a Data of its own: a Python load that replaces arm.data.J changes nothing (the
+    run equals the same run with a load that does not), and nothing stays registered.
+    (CompiledLoads' address check of the Jacobians it does read stays in place.)"""
 
     class Reallocating(JointTorque):
         def joint_torque(self, arm, q, t):
@@ -221,10 +224,13 @@ def test_a_load_that_reallocates_the_jacobians_is_stopped(panda):
             arm.data.J = np.zeros((6, n))
             return super().joint_torque(arm, q, t)
 
-    loads = [PointForce("panda_link6", (1.0, 2.0, 3.0), POINT), Reallocating(np.zeros(7), 0.005)]
+    point = PointForce("panda_link6", (1.0, 2.0, 3.0), POINT)
     try:
-        with pytest.raises(RuntimeError, match=r"Jacobians .* reallocated .*t = 0.0050"):
-            _run(panda, True, loads, t_final=0.02)
+        moved = _run(panda, True, [point, Reallocating(np.zeros(7), 0.005)], t_final=0.02)
         assert not fast._LOAD_BUFFERS  # nothing left registered
     finally:
         panda.data = panda.model.createData()
+    plain = _run(panda, True, [point, JointTorque(np.zeros(7), 0.005)], t_final=0.02)
+    assert moved.meta["compiled"] is True
+    assert np.abs(moved.tau_ext).max() > 0.1  # the point load acted
+    _assert_equal(moved, plain)

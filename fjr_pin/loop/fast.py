@@ -2,10 +2,11 @@
 
 Per step, Python makes one Pinocchio call, ``crba`` into the arm's ``data.M`` (with
 non-ideal sensors one more at the measured state into a second ``pin.Data``: the M the
-components see), and ``computeCoriolisMatrix`` into ``data.C`` only where C is needed as
-a matrix (``integrator="implicit"``, or a component whose spec asks for
-``coriolis="matrix"``). C q̇, Cᵀq̇ and g come from the O(n) recursion of
-:mod:`fjr_pin.model.kinetics` inside the kernel (:func:`step_terms`, issue 24). Then
+components see). C q̇, Cᵀq̇ and g come from the O(n) recursion of
+:mod:`fjr_pin.model.kinetics` inside the kernel (:func:`step_terms`, issue 24), and so
+does the Coriolis matrix where it is needed as a matrix (``integrator="implicit"``, or a
+component whose spec asks for ``coriolis="matrix"``): Pinocchio's C to round-off,
+written into ``data.C`` (``kinetics.coriolis_matrix_after``). Then
 ONE call of a compiled kernel runs the terms, the observers, the controller,
 τ_m = τ_c − Σ tau_comp, the plant's semi-implicit step (friction state implicit),
 the divergence check, the recording into preallocated arrays and — with non-ideal
@@ -67,7 +68,13 @@ from fjr_pin.loop.step import (
     record_friction_into,
     record_sample_into,
 )
-from fjr_pin.model.kinetics import KIN_STRIDE, coriolis_gravity_into, kinetics_work_size
+from fjr_pin.model.kinetics import (
+    KIN_STRIDE,
+    coriolis_gravity_into,
+    coriolis_matrix_after,
+    coriolis_matrix_work_size,
+    kinetics_work_size,
+)
 from fjr_pin.physics.contact import CONTACT_OUT, CONTACT_PAR, BodyContact, body_contact_into
 from fjr_pin.physics.friction import FRICTION_CURVE, friction_is_set_valued
 from fjr_pin.physics.implicit import implicit_buffer_size, implicit_flexible_step_into
@@ -390,13 +397,15 @@ def step_ref(k, F, I):
 
 
 @njit(cache=True, no_cpython_wrapper=True)
-def step_terms(F, I, sensed):
+def step_terms(F, I, sensed, C, Cm, c_true, c_meas):
     """C q̇, Cᵀq̇, g at the true state (V_C_DQ, V_CT_DQ, V_G) and, with ``sensed``, at the
     measured one (the _MEAS vectors), by :func:`fjr_pin.model.kinetics.coriolis_gravity_into`;
     returns the two (2, n) arrays [C q̇; Cᵀ q̇] (true, measured: the same without sensors).
+    With ``c_true`` (``c_meas``) True, also the Coriolis matrix at the true (measured)
+    state into C (Cm), by :func:`fjr_pin.model.kinetics.coriolis_matrix_after`.
 
     What ``computeCoriolisMatrix`` and ``computeGeneralizedGravity`` gave the step before
-    issue 24, in O(n) and without leaving compiled code.
+    issue 24, without leaving compiled code.
     """
     n, nx = I[I_N], I[I_NX]
     x = F[I[I_X] : I[I_X] + nx]
@@ -404,12 +413,15 @@ def step_terms(F, I, sensed):
     T = F[a : a + KIN_STRIDE * n].reshape((n, KIN_STRIDE))
     g0 = F[a + KIN_STRIDE * n : a + KIN_STRIDE * n + 3]
     W = F[w : w + kinetics_work_size(n)]
+    WC = F[w + kinetics_work_size(n) : w + kinetics_work_size(n) + coriolis_matrix_work_size(n)]
     a_q, a_v, _ = rigid_state_layout(n)  # q, q̇ lead both plants' states
     v0 = I[I_V] + V_C_DQ * n
     cv = F[v0 : v0 + 2 * n]
     coriolis_gravity_into(
         T, g0, x[a_q : a_q + n], x[a_v : a_v + n], W, cv[:n], cv[n:], vec(F, I, V_G)
     )
+    if c_true is not None:
+        coriolis_matrix_after(T, W, WC, C)
     if sensed is None:
         return cv.reshape((2, n)), cv.reshape((2, n))
     s_q, s_v = signal_layout(n)[:2]
@@ -419,6 +431,8 @@ def step_terms(F, I, sensed):
     coriolis_gravity_into(
         T, g0, y[s_q : s_q + n], y[s_v : s_v + n], W, cm[:n], cm[n:], vec(F, I, V_G_MEAS)
     )
+    if c_meas is not None:
+        coriolis_matrix_after(T, W, WC, Cm)
     return cv.reshape((2, n)), cm.reshape((2, n))
 
 
@@ -607,7 +621,7 @@ from fjr_pin.loop.step import comp_reset_into
 def step(k, p):
     M, C, g, F, I, R = step_buffers(p)
     Mm, Cm, gm = component_terms(p)
-    Cv, Cvm = step_terms(F, I, {sensed})
+    Cv, Cvm = step_terms(F, I, {sensed}, C, Cm, {c_true}, {c_meas})
     dt = F[0]
     q, dq, th, w, tj = step_head(k, F, I, R, {head})
     tp = vec(F, I, V_TAU_PREV)
@@ -820,8 +834,17 @@ def _step_kernel(ctl_fn, obs_fns, variant: KernelVariant, forms=None):
         return _KERNEL_CACHE[tag], tag
     imports = [f"from {names[0][0]} import {names[0][1]} as _ctl"]
     imports += [f"from {m} import {n} as _o{j}" for j, (m, n) in enumerate(names[1:])]
+    # the Coriolis matrix (kinetics.coriolis_matrix_after, in step_terms): at the true
+    # state for the implicit step (and a component that reads it without sensors), at
+    # the measured one for a component that reads it with sensors
+    matrix = "matrix" in forms
+    flag = {True: "True", False: "None"}
+    c_true = flag[variant.implicit or (matrix and not variant.sensed)]
+    c_meas = flag[matrix and variant.sensed]
     source = _TEMPLATE.format(
         key=key,
+        c_true=c_true,
+        c_meas=c_meas,
         imports="\n".join(imports),
         observers="\n".join(
             _OBS_CALL.format(j=j, c=arg[forms[j + 1]]) for j in range(len(obs_fns))
@@ -907,9 +930,10 @@ class CompiledRun:
             self.V[V_K], self.V[V_B], self.V[V_D] = plant.K, plant.B, plant.D
         self.R = np.empty((spec.n_steps + 1, col))  # every entry is written by the loop
         forms = [getattr(s, "coriolis", "matrix") for s in (ctl_spec, *obs_specs)]
-        #: Pinocchio's Coriolis matrix at the measured state: only for a component that
-        #: asks for it; at the true state: for integrator="implicit" (or that component
-        #: without sensors). Everything else reads the O(n) vectors of step_terms.
+        #: The Coriolis matrix at the measured state: only for a component that asks for
+        #: it; at the true state: for integrator="implicit" (or that component without
+        #: sensors). The kernel computes it (step_terms); everything else reads the O(n)
+        #: vectors of step_terms.
         self.matrix_meas = "matrix" in forms
         self.matrix_true = implicit or (self.matrix_meas and sensing is None)
         self.kernel, self.tag = _step_kernel(
@@ -925,7 +949,8 @@ class CompiledRun:
         lengths = [("x", nx), ("xn", nx), ("V", N_VECTORS * n), ("ft", 6 * n)]
         lengths += [("work", rows * cols), ("zero_nn", n * n), ("drift_nn", n * n)]
         lengths += [("impl", implicit_buffer_size(n) if implicit else 0)]
-        lengths += [("kin", KIN_STRIDE * n + 3), ("kinw", kinetics_work_size(n))]
+        kin_work = kinetics_work_size(n) + coriolis_matrix_work_size(n)
+        lengths += [("kin", KIN_STRIDE * n + 3), ("kinw", kin_work)]
         lengths += [("cpar", ctl_spec.par.size), ("cst", ctl_spec.st.size), ("ref", ref.size)]
         if sensing is not None:
             sn = len(sensing.names) * n
@@ -1018,16 +1043,16 @@ class CompiledRun:
         self.meas_data = dm = model.createData() if self.sensing is not None else data
         if dm is not data:
             pin.crba(model, dm, x[a_q : a_q + n])
-        # data.M/C are views of Pinocchio's own buffers: crba (and computeCoriolisMatrix
-        # where a part needs the matrix) write them; g is the kernel's (step_terms).
+        # data.M/C are views of Pinocchio's own buffers: crba writes M, the kernel C (where
+        # a part needs the matrix) and g (step_terms).
         P = self.address_table(data, dm)
         p = int(P.ctypes.data)
         g, gm = self._gravity_vectors()
         _BUFFERS[p] = (data.M, data.C, g, self.F, self.I, self.R, dm.M, dm.C, gm)
         _BUFFERS[p] += (self.noise,)
-        self.loads = CompiledLoads(
-            loads, arm, dt, self.n_steps, self.V[V_TAU_EXT], x, terms_jacobians=self.matrix_true
-        )
+        # no Pinocchio pass of the loop leaves data.J: the loads compute their own
+        tau_ext = self.V[V_TAU_EXT]
+        self.loads = CompiledLoads(loads, arm, dt, self.n_steps, tau_ext, x, terms_jacobians=False)
         try:
             return self._loop(p, P, x, arm, bar)
         finally:
@@ -1036,16 +1061,15 @@ class CompiledRun:
 
     def _loop(self, p, P, x, arm, bar):
         n = self.n
-        a_q, a_v, _ = rigid_state_layout(n)  # q, q̇ lead both plants' states
-        q, v = x[a_q : a_q + n], x[a_v : a_v + n]
+        a_q = rigid_state_layout(n)[0]  # q leads both plants' states
+        q = x[a_q : a_q + n]
         model, data, dm = arm.model, arm.data, self.meas_data
-        crba, coriolis = pin.crba, pin.computeCoriolisMatrix
-        matrix_true, matrix_meas = self.matrix_true, self.matrix_meas
+        crba = pin.crba
         sensed = self.sensing is not None  # the kernel of step k senses step k + 1
         if sensed:
             a = self.blocks["smeas"][0]
-            s_q, s_v = signal_layout(n)[:2]
-            qm, vm = self.F[a + s_q : a + s_q + n], self.F[a + s_v : a + s_v + n]
+            s_q = signal_layout(n)[0]
+            qm = self.F[a + s_q : a + s_q + n]
             step_sense(0, p)
         pre, need = self.loads.driver(lambda where: self._check_addresses(data, P, where))
         loads, l = step_loads, self.loads.l  # τ_ext after the terms (it reads data.J)
@@ -1056,11 +1080,7 @@ class CompiledRun:
                 pre(k)
             if sensed:  # M at the measured state, for the components
                 crba(model, dm, qm)
-                if matrix_meas:
-                    coriolis(model, dm, qm, vm)
-            crba(model, data, q)  # C q̇, Cᵀq̇, g: the kernel's step_terms
-            if matrix_true:
-                coriolis(model, data, q, v)
+            crba(model, data, q)  # C q̇, Cᵀq̇, g (and C where needed): step_terms
             if need is not None and need[k]:
                 loads(k, p, l)
                 if loads is step_loads:  # compiled by now

@@ -22,7 +22,7 @@ import pinocchio as pin
 
 from fjr_pin.errors import ModelError, ParameterError
 from fjr_pin.model import robots, urdf_checks
-from fjr_pin.model.kinetics import ArmKinetics
+from fjr_pin.model.kinetics import ArmKinetics, coriolis_matrix_after
 from fjr_pin.validation import state_vector
 
 # Joint models with one position and one velocity coordinate along one axis.
@@ -511,12 +511,12 @@ class RobotArm:
         return pin.rnea(self.model, self.data, self._q(q), self._dq(dq), ddq).copy()
 
     def terms(self, q, dq) -> ModelTerms:
-        """M, C, g, Cᵀq̇ and p at (q, q̇), each Pinocchio algorithm called once.
+        """M, C, g, Cᵀq̇ and p at (q, q̇).
 
-        M by ``crba``, C by ``computeCoriolisMatrix`` (for code that wants the
-        matrix); C q̇, Cᵀq̇ and g by the O(n) recursion of
-        :mod:`fjr_pin.model.kinetics` (:attr:`kinetics`), the same kernel the compiled
-        loop runs, so both loops see the same bits; p = M q̇.
+        M by ``crba``; C q̇, Cᵀq̇, g and C (for code that wants the matrix) by the
+        recursion of :mod:`fjr_pin.model.kinetics` (:attr:`kinetics`; C is Pinocchio's
+        ``computeCoriolisMatrix`` to round-off), the same kernels the compiled loop
+        runs, so both loops see the same bits; p = M q̇.
         """
         return self.terms_unchecked(self._q(q), self._dq(dq))
 
@@ -527,10 +527,12 @@ class RobotArm:
         dq = np.array(dq, dtype=float)
         model, data = self.model, self.data
         M = pin.crba(model, data, q).copy()
-        C = pin.computeCoriolisMatrix(model, data, q, dq).copy()
+        kin = self.kinetics
         vectors = np.empty((3, self.nv))
-        self.kinetics.into(q, dq, vectors[0], vectors[1], vectors[2])
+        kin.into(q, dq, vectors[0], vectors[1], vectors[2])
         c_dq, ct_dq, g = vectors
+        C = np.empty((self.nv, self.nv))
+        coriolis_matrix_after(kin.table, kin.work, kin.matrix_work, C)  # on into's work
         return ModelTerms(q=q, dq=dq, M=M, C=C, g=g, CT_dq=ct_dq, p=M @ dq, C_dq=c_dq)
 
     @cached_property

@@ -112,6 +112,8 @@ class ArmKinetics:
         g₀, the gravity vector in the world frame [m/s²].
     work : ndarray
         Scratch for :meth:`into` (one per instance: not thread-safe).
+    matrix_work : ndarray
+        Scratch for :func:`coriolis_matrix_after` after :meth:`into` (idem).
     """
 
     def __init__(self, model):
@@ -144,6 +146,7 @@ class ArmKinetics:
             row[_K_INERTIA : _K_INERTIA + 9] = np.asarray(inertia.inertia).ravel()
         self.gravity = np.array(model.gravity.linear, dtype=float)
         self.work = np.zeros(kinetics_work_size(n))
+        self.matrix_work = np.zeros(coriolis_matrix_work_size(n))
 
     def into(self, q, v, c_dq, ct_dq, g) -> None:
         """C q̇, Cᵀq̇, g at (q, q̇) into the three n-vectors (float64, contiguous)."""
@@ -158,7 +161,7 @@ class ArmKinetics:
         v = np.ascontiguousarray(v, dtype=float)
         self.into(q, v, out[0], out[1], out[2])
         C = np.empty((n, n))
-        coriolis_matrix_after(self.table, self.work, np.empty(coriolis_matrix_work_size(n)), C)
+        coriolis_matrix_after(self.table, self.work, self.matrix_work, C)
         return C
 
     def rows_into(self, q, v, cc, g) -> None:
