@@ -1338,11 +1338,14 @@ def step_loads(k, p, l):
 class CompiledLoads:
     """The loads of one compiled run: their buffers, and the per-step driver.
 
-    The point loads read the joint Jacobians and placements (``data.J``, ``data.oMi``)
-    that ``computeCoriolisMatrix`` leaves in ``arm.data`` at the true state, so they
-    need no Pinocchio call of their own; checked at the start of the run against
-    ``computeJointJacobians`` (what the loads' own methods use, bit for bit), and if
-    a Pinocchio build differed, the run computes them itself on a Data of its own.
+    With ``terms_jacobians``, the point loads read the joint Jacobians and placements
+    (``data.J``, ``data.oMi``) that ``computeCoriolisMatrix`` leaves in ``arm.data`` at
+    the true state, so they need no Pinocchio call of their own; checked at the start
+    of the run against ``computeJointJacobians`` (what the loads' own methods use, bit
+    for bit), and if a Pinocchio build differed, the run computes them itself on a Data
+    of its own. The compiled loop no longer calls ``computeCoriolisMatrix`` (its C is
+    the kernel's, issue 24) and passes False: the loads compute their Jacobians on a
+    Data of their own, on the steps they act.
 
     Parameters
     ----------
@@ -1359,8 +1362,8 @@ class CompiledLoads:
         The run's true state (q, q̇ lead it) [rad, rad/s].
     terms_jacobians : bool
         Whether the loop calls ``computeCoriolisMatrix`` at the true state every step
-        (only integrator="implicit" since issue 24); if not, the point loads compute
-        their joint Jacobians themselves on the steps they act.
+        (none does since issue 24: the compiled loop passes False); if not, the point
+        loads compute their joint Jacobians themselves on the steps they act.
     """
 
     def __init__(self, loads, arm, dt, n_steps, tau_ext, x, terms_jacobians=True):

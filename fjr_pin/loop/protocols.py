@@ -26,8 +26,8 @@ loop (:mod:`fjr_pin.loop.fast`) when it has a ``compiled_spec`` method that retu
     kernel(k, dt, M, C, g, q, dq, theta, dtheta, tau_j, u, par, st, out)
 
 ``C`` is what the spec's ``coriolis`` asks for: ``"matrix"`` (the default) the n × n
-Coriolis matrix of ``computeCoriolisMatrix``, which costs the loop an O(n²) Pinocchio
-pass per step; ``"vectors"`` the (2, n) array [C q̇; Cᵀ q̇] of the O(n) recursion of
+Coriolis matrix (``computeCoriolisMatrix``'s, to round-off, computed in the step by
+``fjr_pin.model.kinetics.coriolis_matrix_after``: O(n²) entries to write per step); ``"vectors"`` the (2, n) array [C q̇; Cᵀ q̇] of the O(n) recursion of
 :mod:`fjr_pin.model.kinetics` (``ModelTerms.coriolis_vectors``), all a momentum-based
 observer needs. Every built-in component asks for ``"vectors"``; the loop computes the
 matrix only when a component of the run asks for it (issue 24).

@@ -5,7 +5,8 @@ M(q) (CRBA), C(q, q̇) (``computeCoriolisMatrix``), g(q)
 (``computeGeneralizedGravity``), the generalized momentum p = M q̇ and Cᵀ(q, q̇) q̇ of
 the momentum residual (report eq. 34), forward/inverse dynamics, placements and
 point Jacobians. :meth:`RobotArm.terms` computes what the simulation loop and every
-observer share at one state, with each Pinocchio algorithm called once.
+observer share at one state: M by ``crba``, the rest by the kernels of
+:mod:`fjr_pin.model.kinetics` (the same quantities to round-off).
 
 Property used throughout (and tested): Ṁ = C + Cᵀ, hence ṗ = Cᵀq̇ − g + τ.
 """
