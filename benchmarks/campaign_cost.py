@@ -17,6 +17,12 @@ Measured on the panda (the campaign's defaults: 2 s runs, 3 residual variants, n
   shared machine's load inflates the wall times above; ``load_average_1min`` says
   how loaded it was).
 
+``--breakdown ROBOT`` instead times the parts of one run (``collision_run``, after a
+warm-up run) in thread CPU time, the median over ``--alone`` runs of the campaign's
+per-run function: the closed loop (``fp.simulate``), the sensor noise
+(``Sensors.measure``), the observers' replay on the noisy log (``_replay``), the
+detector statistics and the force error. ROBOT is a name or a URDF path.
+
 The machine is shared and noisy: expect +-20 % between runs.
 """
 
@@ -68,6 +74,51 @@ def runs_alone(n: int, t_final: float, workers: int) -> tuple[float, float, bool
     return serial_rate, cluster_rate, _rows(serial) == _rows(parallel), cpu_per_run
 
 
+def breakdown(robot: str, n: int, t_final: float) -> dict:
+    """Thread CPU time [ms] per part of one run of ``collision_run`` (median over n)."""
+    import fjr_pin.loop.sensors as S
+
+    parts = {"simulate": (C.fp, "simulate"), "measure": (S.Sensors, "measure"),
+             "replay": (C, "_replay"), "statistics": (C, "residual_statistics"),
+             "force_error": (C, "_force_error"), "draw": (C, "draw_run")}  # fmt: skip
+    acc = dict.fromkeys(parts, 0.0)
+    saved = {name: getattr(owner, attr) for name, (owner, attr) in parts.items()}
+
+    def timed(name, f):
+        def g(*a, **k):
+            t = time.thread_time()
+            try:
+                return f(*a, **k)
+            finally:
+                acc[name] += time.thread_time() - t
+
+        return g
+
+    cfg = C.CampaignConfig(t_final=t_final, robot=robot)
+    nv = C._arm_setup(robot)[0].nv
+    fn = functools.partial(
+        C.collision_run, config=asdict(cfg), thresholds={v: [0.3] * nv for v in C.VARIANTS}
+    )
+    fn(run=0, seed=123)  # warm: imports, geometry, kernels
+    rows = []
+    try:
+        for name, (owner, attr) in parts.items():
+            setattr(owner, attr, timed(name, saved[name]))
+        for i in range(n):
+            for name in acc:
+                acc[name] = 0.0
+            t = time.thread_time()
+            fn(run=i, seed=123)
+            rows.append({"total": time.thread_time() - t, **acc})
+    finally:
+        for name, (owner, attr) in parts.items():
+            setattr(owner, attr, saved[name])
+    out = {k: round(1e3 * float(np.median([r[k] for r in rows])), 2) for k in rows[0]}
+    out["other"] = round(out["total"] - sum(out[k] for k in parts), 2)
+    return {"robot": robot, "nv": nv, "runs": n, "thread_cpu_ms": out,
+            "load_average_1min": round(os.getloadavg()[0], 2)}  # fmt: skip
+
+
 def whole_campaign(runs: int, t_final: float, workers: int) -> float:
     """Wall time of ``fjr-pin campaign collision`` in a fresh process [s]."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -87,9 +138,14 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2, help="Dask worker processes")
     ap.add_argument("--quick", action="store_true", help="100 runs, 40 in the comparison")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--breakdown", metavar="ROBOT", help="only the parts of one run (module doc)")
     args = ap.parse_args()
     if args.quick:
         args.runs, args.alone = 100, 40
+    if args.breakdown:
+        out = breakdown(args.breakdown, args.alone, args.t_final)
+        print(json.dumps(out, indent=2) if args.json else out)
+        return 0
     serial_rate, cluster_rate, identical, cpu = runs_alone(args.alone, args.t_final, args.workers)
     wall = whole_campaign(args.runs, args.t_final, args.workers)
     out = {
