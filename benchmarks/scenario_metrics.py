@@ -36,6 +36,12 @@ relative and two final errors at the round-off floor (4.0194448e-08 -> 4.0194447
 integrators' own error against Radau (6e-5 rad at 1 ms, tests/test_implicit.py);
 friction-observer and dob-frequency are bit-identical, and every compiled/Python loop
 pair that was identical is still identical.
+``scenario_metrics_a302088.json`` is the recording after the implicit step's Coriolis
+matrix moved into the kinetics kernel (issue 24, branch speed2): against a recording of
+the branch point 4924303 (which already differed from 180d6be's file in 87 values),
+every loop unchanged, seed-dob, friction-observer and dob-frequency bit-identical, and
+collision's and tomei-pd's metrics moved at round-off (≤ 2.4e-12 relative; tomei-pd's
+final errors by 3.8e-17 and 6.6e-16 absolute), see benchmarks/README.md.
 """
 
 from __future__ import annotations
