@@ -357,6 +357,86 @@ def coriolis_gravity_rows_into(T, g0, Q, V, W, CC, G):
         coriolis_gravity_into(T, g0, Q[k], V[k], W, CC[k, 0], CC[k, 1], G[k])
 
 
+@njit(cache=True, inline="always")
+def _add_inertia_rate(T, i, W, WC, b, c):
+    """Body i's I_O, m ċ and İ_O (world axes, world origin) added to its row of WC (which
+    holds its children's subtree sums): I_O = I_c + m (cᵀc 1 − c cᵀ), ċ = u + ω × c,
+    İ_O = [ω]× I_c − I_c [ω]× + m d/dt(cᵀc 1 − c cᵀ)."""
+    m = T[i, _K_MASS]
+    c0, c1, c2 = W[b + _W_C], W[b + _W_C + 1], W[b + _W_C + 2]
+    u0, u1, u2 = W[b + _W_V], W[b + _W_V + 1], W[b + _W_V + 2]
+    o0, o1, o2 = W[b + _W_V + 3], W[b + _W_V + 4], W[b + _W_V + 5]
+    d0 = u0 + o1 * c2 - o2 * c1  # ċ = u + ω × c
+    d1 = u1 + o2 * c0 - o0 * c2
+    d2 = u2 + o0 * c1 - o1 * c0
+    cc = c0 * c0 + c1 * c1 + c2 * c2
+    cd = 2.0 * (c0 * d0 + c1 * d1 + c2 * d2)
+    cv, dv, Ic = (c0, c1, c2), (d0, d1, d2), b + _W_I
+    for r in range(3):
+        for k in range(3):
+            if r == 0:  # ([ω]× I_c)[r, k]
+                wi = -o2 * W[Ic + 3 + k] + o1 * W[Ic + 6 + k]
+            elif r == 1:
+                wi = o2 * W[Ic + k] - o0 * W[Ic + 6 + k]
+            else:
+                wi = -o1 * W[Ic + k] + o0 * W[Ic + 3 + k]
+            if k == 0:  # (I_c [ω]×)[r, k]
+                iw = W[Ic + 3 * r + 1] * o2 - W[Ic + 3 * r + 2] * o1
+            elif k == 1:
+                iw = -W[Ic + 3 * r] * o2 + W[Ic + 3 * r + 2] * o0
+            else:
+                iw = W[Ic + 3 * r] * o1 - W[Ic + 3 * r + 1] * o0
+            e = 1.0 if r == k else 0.0
+            WC[c + _C_IO + 3 * r + k] += W[Ic + 3 * r + k] + m * (cc * e - cv[r] * cv[k])
+            WC[c + _C_DIO + 3 * r + k] += wi - iw + m * (cd * e - dv[r] * cv[k] - cv[r] * dv[k])
+        WC[c + _C_DMC + r] += m * dv[r]
+
+
+@njit(cache=True, inline="always")
+def _subtree_products(W, WC, b, c):
+    """(F = Y J̇ + B J, Bᵀ J, Y J) of joint i's subtree (rows b of W, c of WC), with
+    Y = [M 1, −[mc]×; [mc]×, I_O], Ẏ = [0, −[m ċ]×; [m ċ]×, İ_O], B J = ½ (Ẏ J + J ×* h)
+    and Bᵀ J = ½ (Ẏ J − J ×* h); M, mc, h the kinetics pass's subtree sums."""
+    M = W[b + _W_M]
+    h0, h1, h2 = W[b + _W_MC], W[b + _W_MC + 1], W[b + _W_MC + 2]
+    p0, p1, p2 = WC[c + _C_DMC], WC[c + _C_DMC + 1], WC[c + _C_DMC + 2]
+    S, X, H = b + _W_S, b + _W_X, b + _W_H
+    sl0, sl1, sl2, sa0, sa1, sa2 = W[S], W[S + 1], W[S + 2], W[S + 3], W[S + 4], W[S + 5]
+    xl0, xl1, xl2, xa0, xa1, xa2 = W[X], W[X + 1], W[X + 2], W[X + 3], W[X + 4], W[X + 5]
+    # Y J̇, Y J and Ẏ J
+    f0 = M * xl0 - (h1 * xa2 - h2 * xa1)
+    f1 = M * xl1 - (h2 * xa0 - h0 * xa2)
+    f2 = M * xl2 - (h0 * xa1 - h1 * xa0)
+    f3, f4, f5 = h1 * xl2 - h2 * xl1, h2 * xl0 - h0 * xl2, h0 * xl1 - h1 * xl0
+    a0 = M * sl0 - (h1 * sa2 - h2 * sa1)
+    a1 = M * sl1 - (h2 * sa0 - h0 * sa2)
+    a2 = M * sl2 - (h0 * sa1 - h1 * sa0)
+    a3, a4, a5 = h1 * sl2 - h2 * sl1, h2 * sl0 - h0 * sl2, h0 * sl1 - h1 * sl0
+    y0, y1, y2 = -(p1 * sa2 - p2 * sa1), -(p2 * sa0 - p0 * sa2), -(p0 * sa1 - p1 * sa0)
+    y3, y4, y5 = p1 * sl2 - p2 * sl1, p2 * sl0 - p0 * sl2, p0 * sl1 - p1 * sl0
+    io, di = c + _C_IO, c + _C_DIO
+    f3 += WC[io] * xa0 + WC[io + 1] * xa1 + WC[io + 2] * xa2
+    f4 += WC[io + 3] * xa0 + WC[io + 4] * xa1 + WC[io + 5] * xa2
+    f5 += WC[io + 6] * xa0 + WC[io + 7] * xa1 + WC[io + 8] * xa2
+    a3 += WC[io] * sa0 + WC[io + 1] * sa1 + WC[io + 2] * sa2
+    a4 += WC[io + 3] * sa0 + WC[io + 4] * sa1 + WC[io + 5] * sa2
+    a5 += WC[io + 6] * sa0 + WC[io + 7] * sa1 + WC[io + 8] * sa2
+    y3 += WC[di] * sa0 + WC[di + 1] * sa1 + WC[di + 2] * sa2
+    y4 += WC[di + 3] * sa0 + WC[di + 4] * sa1 + WC[di + 5] * sa2
+    y5 += WC[di + 6] * sa0 + WC[di + 7] * sa1 + WC[di + 8] * sa2
+    # J ×* h = [s_a × h_l; s_a × h_a + s_l × h_l]
+    hl0, hl1, hl2, ha0, ha1, ha2 = W[H], W[H + 1], W[H + 2], W[H + 3], W[H + 4], W[H + 5]
+    z0, z1, z2 = sa1 * hl2 - sa2 * hl1, sa2 * hl0 - sa0 * hl2, sa0 * hl1 - sa1 * hl0
+    z3 = sa1 * ha2 - sa2 * ha1 + sl1 * hl2 - sl2 * hl1
+    z4 = sa2 * ha0 - sa0 * ha2 + sl2 * hl0 - sl0 * hl2
+    z5 = sa0 * ha1 - sa1 * ha0 + sl0 * hl1 - sl1 * hl0
+    fv = (f0 + 0.5 * (y0 + z0), f1 + 0.5 * (y1 + z1), f2 + 0.5 * (y2 + z2),
+          f3 + 0.5 * (y3 + z3), f4 + 0.5 * (y4 + z4), f5 + 0.5 * (y5 + z5))  # fmt: skip
+    bj = (0.5 * (y0 - z0), 0.5 * (y1 - z1), 0.5 * (y2 - z2),
+          0.5 * (y3 - z3), 0.5 * (y4 - z4), 0.5 * (y5 - z5))  # fmt: skip
+    return fv, bj, (a0, a1, a2, a3, a4, a5)
+
+
 @njit(cache=True)
 def coriolis_matrix_after(T, W, WC, C):
     """C(q, q̇) into C (n, n) [kg·m²/s], after :func:`coriolis_gravity_into` at (q, q̇)
@@ -371,85 +451,18 @@ def coriolis_matrix_after(T, W, WC, C):
         WC[_C_STRIDE * i + _C_END] = i
     for i in range(n - 1, -1, -1):  # leaves first, as the pass that filled W
         b, c, par = _W_STRIDE * i, _C_STRIDE * i, int(T[i, _K_PARENT])
-        # the body's I_O, m ċ and İ_O, added to its subtree's (children added theirs)
-        m = T[i, _K_MASS]
-        c0, c1, c2 = W[b + _W_C], W[b + _W_C + 1], W[b + _W_C + 2]
-        u0, u1, u2 = W[b + _W_V], W[b + _W_V + 1], W[b + _W_V + 2]
-        o0, o1, o2 = W[b + _W_V + 3], W[b + _W_V + 4], W[b + _W_V + 5]
-        d0 = u0 + o1 * c2 - o2 * c1  # ċ = u + ω × c
-        d1 = u1 + o2 * c0 - o0 * c2
-        d2 = u2 + o0 * c1 - o1 * c0
-        cc = c0 * c0 + c1 * c1 + c2 * c2
-        cd = 2.0 * (c0 * d0 + c1 * d1 + c2 * d2)
-        cv, dv, Ic = (c0, c1, c2), (d0, d1, d2), b + _W_I
-        for r in range(3):
-            for k in range(3):
-                # I_O = I_c + m (cᵀc 1 − c cᵀ); İ_O = [ω]× I_c − I_c [ω]× + m d/dt(...)
-                if r == 0:
-                    wi = -o2 * W[Ic + 3 + k] + o1 * W[Ic + 6 + k]
-                elif r == 1:
-                    wi = o2 * W[Ic + k] - o0 * W[Ic + 6 + k]
-                else:
-                    wi = -o1 * W[Ic + k] + o0 * W[Ic + 3 + k]
-                if k == 0:
-                    iw = W[Ic + 3 * r + 1] * o2 - W[Ic + 3 * r + 2] * o1
-                elif k == 1:
-                    iw = -W[Ic + 3 * r] * o2 + W[Ic + 3 * r + 2] * o0
-                else:
-                    iw = W[Ic + 3 * r] * o1 - W[Ic + 3 * r + 1] * o0
-                e = 1.0 if r == k else 0.0
-                WC[c + _C_IO + 3 * r + k] += W[Ic + 3 * r + k] + m * (cc * e - cv[r] * cv[k])
-                WC[c + _C_DIO + 3 * r + k] += wi - iw + m * (cd * e - dv[r] * cv[k] - cv[r] * dv[k])
-            WC[c + _C_DMC + r] += m * dv[r]
-        # the subtree's mass, first moment and momentum: the kinetics pass's sums
-        M = W[b + _W_M]
-        h0, h1, h2 = W[b + _W_MC], W[b + _W_MC + 1], W[b + _W_MC + 2]
-        p0, p1, p2 = WC[c + _C_DMC], WC[c + _C_DMC + 1], WC[c + _C_DMC + 2]
-        S, X, H = b + _W_S, b + _W_X, b + _W_H
-        sl0, sl1, sl2, sa0, sa1, sa2 = W[S], W[S + 1], W[S + 2], W[S + 3], W[S + 4], W[S + 5]
-        xl0, xl1, xl2, xa0, xa1, xa2 = W[X], W[X + 1], W[X + 2], W[X + 3], W[X + 4], W[X + 5]
-        # Y J̇, Y J (Y: [m 1, −[mc]×; [mc]×, I_O]) and Ẏ J (mass 0, m ċ, İ_O)
-        f0 = M * xl0 - (h1 * xa2 - h2 * xa1)
-        f1 = M * xl1 - (h2 * xa0 - h0 * xa2)
-        f2 = M * xl2 - (h0 * xa1 - h1 * xa0)
-        f3, f4, f5 = h1 * xl2 - h2 * xl1, h2 * xl0 - h0 * xl2, h0 * xl1 - h1 * xl0
-        a0 = M * sl0 - (h1 * sa2 - h2 * sa1)
-        a1 = M * sl1 - (h2 * sa0 - h0 * sa2)
-        a2 = M * sl2 - (h0 * sa1 - h1 * sa0)
-        a3, a4, a5 = h1 * sl2 - h2 * sl1, h2 * sl0 - h0 * sl2, h0 * sl1 - h1 * sl0
-        y0, y1, y2 = -(p1 * sa2 - p2 * sa1), -(p2 * sa0 - p0 * sa2), -(p0 * sa1 - p1 * sa0)
-        y3, y4, y5 = p1 * sl2 - p2 * sl1, p2 * sl0 - p0 * sl2, p0 * sl1 - p1 * sl0
-        io, di = c + _C_IO, c + _C_DIO
-        f3 += WC[io] * xa0 + WC[io + 1] * xa1 + WC[io + 2] * xa2
-        f4 += WC[io + 3] * xa0 + WC[io + 4] * xa1 + WC[io + 5] * xa2
-        f5 += WC[io + 6] * xa0 + WC[io + 7] * xa1 + WC[io + 8] * xa2
-        a3 += WC[io] * sa0 + WC[io + 1] * sa1 + WC[io + 2] * sa2
-        a4 += WC[io + 3] * sa0 + WC[io + 4] * sa1 + WC[io + 5] * sa2
-        a5 += WC[io + 6] * sa0 + WC[io + 7] * sa1 + WC[io + 8] * sa2
-        y3 += WC[di] * sa0 + WC[di + 1] * sa1 + WC[di + 2] * sa2
-        y4 += WC[di + 3] * sa0 + WC[di + 4] * sa1 + WC[di + 5] * sa2
-        y5 += WC[di + 6] * sa0 + WC[di + 7] * sa1 + WC[di + 8] * sa2
-        # J ×* h = [s_a × h_l; s_a × h_a + s_l × h_l]
-        hl0, hl1, hl2, ha0, ha1, ha2 = W[H], W[H + 1], W[H + 2], W[H + 3], W[H + 4], W[H + 5]
-        z0, z1, z2 = sa1 * hl2 - sa2 * hl1, sa2 * hl0 - sa0 * hl2, sa0 * hl1 - sa1 * hl0
-        z3 = sa1 * ha2 - sa2 * ha1 + sl1 * hl2 - sl2 * hl1
-        z4 = sa2 * ha0 - sa0 * ha2 + sl2 * hl0 - sl0 * hl2
-        z5 = sa0 * ha1 - sa1 * ha0 + sl0 * hl1 - sl1 * hl0
-        # F = Y J̇ + B J with B J = ½ (Ẏ J + J ×* h); Bᵀ J = ½ (Ẏ J − J ×* h)
-        fv = (f0 + 0.5 * (y0 + z0), f1 + 0.5 * (y1 + z1), f2 + 0.5 * (y2 + z2),
-              f3 + 0.5 * (y3 + z3), f4 + 0.5 * (y4 + z4), f5 + 0.5 * (y5 + z5))  # fmt: skip
-        bj = (0.5 * (y0 - z0), 0.5 * (y1 - z1), 0.5 * (y2 - z2),
-              0.5 * (y3 - z3), 0.5 * (y4 - z4), 0.5 * (y5 - z5))  # fmt: skip
-        ag = (a0, a1, a2, a3, a4, a5)
+        _add_inertia_rate(T, i, W, WC, b, c)
+        fv, bj, ag = _subtree_products(W, WC, b, c)
         for k in range(6):
             WC[c + _C_F + k] = fv[k]
-        # the subtree (contiguous: Pinocchio numbers a subtree depth first)
+        S = b + _W_S
+        # the subtree (contiguous: Pinocchio numbers a subtree depth first): J_i · F_j
         for j in range(i, int(WC[c + _C_END]) + 1):
             F = _C_STRIDE * j + _C_F
-            C[i, j] = (sl0 * WC[F] + sl1 * WC[F + 1] + sl2 * WC[F + 2]
-                       + sa0 * WC[F + 3] + sa1 * WC[F + 4] + sa2 * WC[F + 5])  # fmt: skip
+            C[i, j] = (W[S] * WC[F] + W[S + 1] * WC[F + 1] + W[S + 2] * WC[F + 2]
+                       + W[S + 3] * WC[F + 3] + W[S + 4] * WC[F + 4] + W[S + 5] * WC[F + 5])  # fmt: skip
         j = par
-        while j >= 0:  # the ancestors
+        while j >= 0:  # the ancestors: (Y J)_i · J̇_j + (Bᵀ J)_i · J_j
             bj_ = _W_STRIDE * j
             acc = 0.0
             for k in range(6):
