@@ -1253,10 +1253,17 @@ def _isolation_figure(ok, summary: dict, k: int):
     ax.set_yticks(range(n), links, fontsize=8)
     ax.set_xlabel("isolated link")
     ax.set_ylabel("true contact link")
-    acc = summary["variants"]["link"]["isolation_accuracy"]
+    m = summary["variants"]["link"]
+    acc, own, share = (m.get(k) for k in
+                       ("isolation_accuracy", "isolation_accuracy_isolable", "isolable_share"))  # fmt: skip
+    apart = (
+        ""
+        if own is None or share is None
+        else f"\n{100 * own:.1f} % of the {100 * share:.1f} % isolable (own joint over its threshold)"
+    )
     ax.set_title(
         "Isolation (link-side residual, default threshold)"
-        + ("" if acc is None else f": {100 * acc:.1f} % right"),
+        + ("" if acc is None else f": {100 * acc:.1f} % right{apart}"),
         fontsize=10,
     )
     return fig
