@@ -69,7 +69,31 @@ def _q(arm, rng):
     return lo + (hi - lo) * rng.uniform(0.3, 0.7, size=lo.shape)
 
 
-@pytest.mark.parametrize("name", fp.available_robots())
+def _user_urdf() -> str:
+    """A 5-joint arm a user might write: no meshes, offsets off every axis, one joint
+    on an unaligned axis, link masses and inertias of its own."""
+    axes = ["0 0 1", "0 1 0", "0 0.6 0.8", "1 0 0", "0 1 0"]
+    links, joints = ['<link name="base"/>'], []
+    for i, axis in enumerate(axes):
+        links.append(
+            f'<link name="l{i + 1}"><inertial><origin xyz="0.03 0.01 {0.12 + 0.02 * i}"/>'
+            f'<mass value="{2.0 - 0.3 * i}"/><inertia ixx="0.02" iyy="0.018" izz="0.012" '
+            'ixy="0.001" ixz="0" iyz="0"/></inertial></link>'
+        )
+        parent = "base" if i == 0 else f"l{i}"
+        joints.append(
+            f'<joint name="j{i + 1}" type="revolute"><parent link="{parent}"/>'
+            f'<child link="l{i + 1}"/><origin xyz="0.05 0.02 {0.0 if i == 0 else 0.25}"/>'
+            f'<axis xyz="{axis}"/><limit lower="-2.5" upper="2.5" effort="50" velocity="2"/></joint>'
+        )
+    return f'<robot name="user_arm">{"".join(links)}{"".join(joints)}</robot>'
+
+
+ARMS = [*fp.available_robots(), _user_urdf()]
+ARM_IDS = [*fp.available_robots(), "user_urdf"]
+
+
+@pytest.mark.parametrize("name", ARMS, ids=ARM_IDS)
 def test_every_link_isolated_when_its_own_joint_sees_a_small_moment(name):
     arm = fp.RobotArm.load(name)
     rng = np.random.default_rng(7)
@@ -211,7 +235,7 @@ def test_a_joint_whose_model_error_sits_at_its_threshold_is_not_in_contact():
     assert ev2 and ev2[0].isolated_joint == 2 and 1 not in ev2[0].joints
 
 
-@pytest.mark.parametrize("name", fp.available_robots())
+@pytest.mark.parametrize("name", ARMS, ids=ARM_IDS)
 def test_the_force_point_of_every_link_has_a_lever_about_its_joint(name):
     """link_far_point (where F̂ is estimated without a known contact point) must not lie
     on the link's own joint axis: there a force exerts no torque on that joint and F̂
