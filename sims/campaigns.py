@@ -630,12 +630,10 @@ def ideal_residual(tau_ext: np.ndarray, gain: float, dt: float) -> np.ndarray:
     first-order response K_O/(s + K_O) of the external torque held over each period
     (row k responds to the torque of rows < k), r_k = a r_{k-1} + (1 - a) τ_{k-1},
     a = exp(-K_O dt) [N·m]."""
-    tau = np.asarray(tau_ext, dtype=float)
+    from scipy.signal import lfilter
+
     a = math.exp(-gain * dt)
-    out = np.zeros_like(tau)
-    for k in range(1, tau.shape[0]):
-        out[k] = a * out[k - 1] + (1.0 - a) * tau[k - 1]
-    return out
+    return lfilter([0.0, 1.0 - a], [1.0, -a], np.asarray(tau_ext, dtype=float), axis=0)
 
 
 def ideal_statistics(
