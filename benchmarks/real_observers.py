@@ -45,25 +45,14 @@ import pinocchio as pin
 import fjr_pin as fp
 from fjr_pin.data.log import RobotLog
 from fjr_pin.model.perturb import perturbed_model
+from fjr_pin.physics.friction import GAZ_PANDA_SIGMOID, Sigmoid
 from observers import joint_links
 from observers.offline import link_far_point
 
-#: Gaz et al. 2019, supplementary Table I: φ1 [N·m], φ2 [s/rad], φ3 [rad/s] per joint.
-GAZ_PHI = np.array(
-    [
-        [0.54615, 0.87224, 0.64068, 1.2794, 0.83904, 0.30301, 0.56489],
-        [5.1181, 9.0657, 10.136, 5.5903, 8.3469, 17.133, 10.336],
-        [0.039533, 0.025882, -0.04607, 0.036194, 0.026226, -0.021047, 0.0035526],
-    ]
-)
+FRICTION = Sigmoid(**{k: np.asarray(v) for k, v in GAZ_PANDA_SIGMOID.items()})
 NOISE = {"q": 1e-5, "dq": 1e-4, "tau_J": 0.02}
 GAIN = 50.0
 WINDOW_S = 0.05
-
-
-def _friction(dq):
-    phi1, phi2, phi3 = GAZ_PHI
-    return phi1 / (1 + np.exp(-phi2 * (dq + phi3))) - phi1 / (1 + np.exp(-phi2 * phi3))
 
 
 def _motion(arm, t, rng, harmonics=5, f0=0.1):
@@ -110,7 +99,7 @@ def make_log(arm, model, seed, duration, contacts=()):
     q, dq, ddq = _motion(arm, t, np.random.default_rng(1000 + seed))
     data = model.createData()
     tau = np.array([pin.rnea(model, data, q[k], dq[k], ddq[k]) for k in range(t.size)])
-    tau += _friction(dq)
+    tau += np.array([FRICTION.steady_state(v) for v in dq])
     tau_ext = np.zeros_like(tau)
     for _, link, point, F, t_on, t_off in contacts:
         sel = np.flatnonzero((t >= t_on) & (t < t_off))

@@ -21,16 +21,10 @@ import fjr_pin as fp
 from fjr_pin.data.log import RobotLog
 from fjr_pin.ident import dynamics as dyn
 from fjr_pin.model.perturb import perturbed_model as _perturbed
-from fjr_pin.physics.friction import Sigmoid
+from fjr_pin.physics.friction import GAZ_PANDA_SIGMOID, Sigmoid
 
 #: Gaz et al. 2019, supplementary Table I: φ1 [N·m], φ2 [s/rad], φ3 [rad/s] per joint.
-GAZ_PHI = np.array(
-    [
-        [0.54615, 0.87224, 0.64068, 1.2794, 0.83904, 0.30301, 0.56489],
-        [5.1181, 9.0657, 10.136, 5.5903, 8.3469, 17.133, 10.336],
-        [0.039533, 0.025882, -0.04607, 0.036194, 0.026226, -0.021047, 0.0035526],
-    ]
-)
+GAZ_PHI = np.array([GAZ_PANDA_SIGMOID[k] for k in ("phi1", "phi2", "phi3")])
 TAU_NOISE = 0.02  # N·m
 Q_NOISE = 1e-5  # rad
 DQ_NOISE = 1e-4  # rad/s

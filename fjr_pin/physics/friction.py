@@ -54,6 +54,7 @@ from fjr_pin.errors import ParameterError
 from fjr_pin.validation import joint_vector, positive_scalar, show_value, state_vector
 
 __all__ = [
+    "GAZ_PANDA_SIGMOID",
     "KERNELS",
     "CoulombViscous",
     "FrictionModel",
@@ -756,3 +757,14 @@ class LuGre(FrictionModel):
         v_new = state_vector(v_new, v.shape[0], "v_new", "rad/s")
         z = self._z(z, v.shape[0])
         return lugre_advance(v_new, v, z, h, *self._g_params())
+
+
+#: The Panda's link-side friction identified by Gaz, Cognetti, Oliva, Robuffo Giordano
+#: and De Luca (RA-L 2019, supplementary Table I), per joint, as :class:`Sigmoid`
+#: parameters: φ1 [N·m], φ2 [s/rad], φ3 [rad/s]. ``Sigmoid(**GAZ_PANDA_SIGMOID)`` is
+#: the friction of a real Panda's joint torque sensors for tests and benchmarks.
+GAZ_PANDA_SIGMOID = {
+    "phi1": (0.54615, 0.87224, 0.64068, 1.2794, 0.83904, 0.30301, 0.56489),
+    "phi2": (5.1181, 9.0657, 10.136, 5.5903, 8.3469, 17.133, 10.336),
+    "phi3": (0.039533, 0.025882, -0.04607, 0.036194, 0.026226, -0.021047, 0.0035526),
+}
