@@ -71,7 +71,7 @@ from math import comb
 
 import numpy as np
 from numba import njit
-from scipy import linalg, signal
+from scipy import linalg
 
 from fjr_pin.errors import ParameterError
 from fjr_pin.validation import joint_vector, positive_scalar, state_vector
@@ -177,11 +177,25 @@ def _realise(num: np.ndarray, den: np.ndarray):
     den_s = den * w0**pow_den
     num_s = num * w0 ** np.arange(num.size - 1, -1, -1, dtype=float)
     lead = den_s[0]
-    A, B, C, D = signal.tf2ss(num_s / lead, den_s / lead)
+    A, B, C, D = _companion(num_s / lead, den_s / lead)
     A, (scale, _) = linalg.matrix_balance(A, permute=False, separate=True)
-    B = B[:, 0] / scale
-    C = C[0, :] * scale
-    return A * w0, B * w0, C, float(D[0, 0])
+    return A * w0, B / scale * w0, C * scale, D
+
+
+def _companion(num: np.ndarray, den: np.ndarray):
+    """(A, B, C, D) of num/den in controllable companion form, den monic of degree n
+    >= 1, deg num <= n: what ``scipy.signal.tf2ss`` gives for a SISO system (the tests
+    compare the two), written out because importing scipy.signal costs ~0.8 s, a fifth
+    of a warm ``fjr-pin demo``, for these few lines; scipy.signal stays for analysis."""
+    n = den.size - 1
+    b = np.zeros(n + 1)
+    b[n + 1 - num.size :] = num
+    A = np.zeros((n, n))
+    A[0, :] = -den[1:]
+    A[1:, :-1] = np.eye(n - 1)
+    B = np.zeros(n)
+    B[0] = 1.0
+    return A, B, b[1:] - b[0] * den[1:], float(b[0])
 
 
 def _discretise(A, B, C, D, dt: float, method: str):
@@ -393,6 +407,8 @@ class DiscreteLTIFilter:
         high-order filter with poles near z = 1 are ill-conditioned; the filter runs
         on the delta-form state-space, not on these).
         """
+        from scipy import signal
+
         num, den = signal.ss2tf(self.A, self._Bd[:, None], self._Cd[None, :], [[self._Dd]])
         return num[0], den
 

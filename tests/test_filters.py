@@ -10,7 +10,7 @@ from math import comb, factorial
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy import signal
 
@@ -521,3 +521,39 @@ def test_an_output_handed_out_survives_reset():
     f.reset(np.array([1.0, 1.0, 1.0]))
     np.testing.assert_array_equal(a, kept)
     assert np.all(kept > 0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    den=st.lists(st.floats(-50, 50), min_size=1, max_size=7),
+    num=st.lists(st.floats(-50, 50), min_size=1, max_size=8),
+)
+def test_companion_form_is_scipy_tf2ss(den, num):
+    """observers.filters._companion (written out to spare the scipy.signal import) gives
+    the (A, B, C, D) of scipy.signal.tf2ss for every proper SISO num/den (den monic)."""
+    from observers.filters import _companion
+
+    den = np.array([1.0, *den])
+    num = np.array(num[: den.size])  # deg num <= deg den
+    # tf2ss trims leading coefficients within 1e-8 of zero as zeros; _companion keeps them
+    assume(not 0 < abs(num[0]) < 1e-6)
+    A, B, C, D = _companion(num, den)
+    As, Bs, Cs, Ds = signal.tf2ss(num, den)
+    np.testing.assert_array_equal(A, As)
+    np.testing.assert_array_equal(B, Bs[:, 0])
+    np.testing.assert_allclose(C, Cs[0], rtol=1e-15, atol=1e-12)
+    assert D == pytest.approx(Ds[0, 0], rel=1e-15, abs=1e-300)
+
+
+def test_a_low_pass_filter_does_not_import_scipy_signal():
+    """Building and running a Q-filter stays off scipy.signal (0.8 s of import)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np, sys\nfrom observers.filters import LowPassFilter, binomial_31\n"
+        "f = LowPassFilter(0.01, 1e-3, 2); f.update(np.ones(2)); binomial_31(0.01, 1e-3, 2).run(np.ones((5, 2)))\n"
+        "print('scipy.signal' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -14,7 +14,6 @@ Property used throughout (and tested): Ṁ = C + Cᵀ, hence ṗ = Cᵀq̇ − g
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
@@ -23,7 +22,7 @@ import pinocchio as pin
 
 from fjr_pin.errors import ModelError, ParameterError
 from fjr_pin.model import robots, urdf_checks
-from fjr_pin.model.kinetics import ArmKinetics, coriolis_matrix_after
+from fjr_pin.model.kinetics import ArmKinetics
 from fjr_pin.validation import state_vector
 
 # Joint models with one position and one velocity coordinate along one axis.
@@ -39,7 +38,6 @@ _ACCEPTED_JOINTS = {
 }
 
 
-@dataclass(frozen=True)
 class ModelTerms:
     """The rigid-body terms at one state (q, q̇), computed once and shared.
 
@@ -50,7 +48,11 @@ class ModelTerms:
     M : ndarray (nv, nv)
         Joint-space inertia matrix [kg·m² / kg].
     C : ndarray (nv, nv)
-        Coriolis/centrifugal matrix (Christoffel form, Ṁ = C + Cᵀ) [kg·m²/s].
+        Coriolis/centrifugal matrix (Christoffel form, Ṁ = C + Cᵀ) [kg·m²/s]. It may
+        be given as a zero-argument callable instead: then it is computed on its first
+        read (:meth:`RobotArm.terms` does so, since a step needs C q̇ and Cᵀ q̇ but only
+        the implicit integrator and a component with ``coriolis="matrix"`` the O(n²)
+        matrix; a run without them never compiles or calls its kernel).
     g : ndarray (nv,)
         Generalized gravity torque [N·m / N].
     CT_dq : ndarray (nv,)
@@ -63,18 +65,32 @@ class ModelTerms:
         equal to ``C.T @ dq``, ``C @ dq`` to round-off); None: ``C @ dq``.
     """
 
-    q: np.ndarray
-    dq: np.ndarray
-    M: np.ndarray
-    C: np.ndarray
-    g: np.ndarray
-    CT_dq: np.ndarray
-    p: np.ndarray
-    C_dq: np.ndarray | None = None
+    __slots__ = ("q", "dq", "M", "_C", "g", "CT_dq", "p", "C_dq")
 
-    def __post_init__(self):
-        if self.C_dq is None:
-            object.__setattr__(self, "C_dq", self.C @ self.dq)
+    def __init__(self, q, dq, M, C, g, CT_dq, p, C_dq=None):
+        for name, value in (("q", q), ("dq", dq), ("M", M), ("_C", C), ("g", g)):
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "CT_dq", CT_dq)
+        object.__setattr__(self, "p", p)
+        object.__setattr__(self, "C_dq", self.C @ self.dq if C_dq is None else C_dq)
+
+    @property
+    def C(self) -> np.ndarray:
+        """The Coriolis matrix (computed on first read if it was given as a callable)."""
+        C = self._C
+        if callable(C):
+            C = C()
+            object.__setattr__(self, "_C", C)
+        return C
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"ModelTerms is immutable: cannot set {name!r}.")
+
+    def __delattr__(self, name):
+        raise AttributeError(f"ModelTerms is immutable: cannot delete {name!r}.")
+
+    def __repr__(self) -> str:
+        return f"ModelTerms(nv={len(self.dq)}, q={self.q!r}, dq={self.dq!r})"
 
     @property
     def nle(self) -> np.ndarray:
@@ -532,9 +548,11 @@ class RobotArm:
         vectors = np.empty((3, self.nv))
         kin.into(q, dq, vectors[0], vectors[1], vectors[2])
         c_dq, ct_dq, g = vectors
-        C = np.empty((self.nv, self.nv))
-        coriolis_matrix_after(kin.table, kin.work, kin.matrix_work, C)  # on into's work
-        return ModelTerms(q=q, dq=dq, M=M, C=C, g=g, CT_dq=ct_dq, p=M @ dq, C_dq=c_dq)
+        # C on first read (the same kernels on the same state: the same bits as at once)
+        return ModelTerms(
+            q=q, dq=dq, M=M, C=lambda: kin.coriolis_matrix(q, dq), g=g, CT_dq=ct_dq,
+            p=M @ dq, C_dq=c_dq,
+        )  # fmt: skip
 
     @cached_property
     def kinetics(self) -> ArmKinetics:

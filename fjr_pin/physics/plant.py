@@ -491,7 +491,7 @@ class Plant:
         n = self.nv
         q = np.array(self.positions(x)[0], dtype=float)
         kick_terms = ModelTerms(
-            q=terms.q, dq=terms.dq, M=terms.M, C=np.zeros_like(terms.C), g=terms.g,
+            q=terms.q, dq=terms.dq, M=terms.M, C=np.zeros((n, n)), g=terms.g,
             CT_dq=terms.CT_dq, p=terms.p, C_dq=np.zeros(n),
         )  # fmt: skip
         ext = np.empty(n)
