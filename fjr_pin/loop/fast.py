@@ -37,7 +37,6 @@ import importlib.util
 import math
 import os
 import sys
-import threading
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -49,6 +48,7 @@ from numba import carray, farray, njit, types
 from numba.core import config as numba_config
 from numba.extending import intrinsic, register_jitable
 
+from fjr_pin.loop.jit import slow_notice
 from fjr_pin.loop.protocols import (  # noqa: F401 (as_float & co. re-exported for one release)
     CompiledSpec,
     as_float,
@@ -640,8 +640,8 @@ _KERNEL_CACHE: dict[str, object] = {}
 _COMPILE_SECONDS: dict[str, float] = {}
 
 
-def _compiling_notice() -> None:
-    print("compiling the simulation kernels (first run only) …", file=sys.stderr, flush=True)
+#: What a compile that takes over a second prints on stderr (once per process).
+COMPILING_NOTICE = "compiling the simulation kernels (first run only) …"
 
 
 #: numba's LLVM optimisation level while a step kernel compiles (and every kernel it calls
@@ -679,7 +679,7 @@ def _compile_step(kernel, tag: str, variant: KernelVariant) -> None:
     """Compile the step kernel for (k, p) — or load it from numba's cache — now, with
     the drift kernels the driver calls after it in a symplectic run.
 
-    Prints :func:`_compiling_notice` if that takes more than a second and records the
+    Prints :data:`COMPILING_NOTICE` if that takes more than a second and records the
     time in :func:`compile_seconds`.
     """
     if not hasattr(kernel, "compile") or kernel.overloads:
@@ -689,16 +689,10 @@ def _compile_step(kernel, tag: str, variant: KernelVariant) -> None:
     if variant.symplectic:
         todo += [(step_drift, (i64,)), (step_finish_sensed, (i64, i64))]
         todo += [(step_hold, (i64, i64))] if not variant.flexible else []
-    notice = threading.Timer(1.0, _compiling_notice)  # printed only if it takes > 1 s
-    notice.daemon = True
     t0 = time.perf_counter()
-    notice.start()
-    try:
-        with _opt_level(STEP_OPT_LEVEL):
-            for dispatcher, sig in todo:
-                dispatcher.compile(sig)
-    finally:
-        notice.cancel()
+    with slow_notice(COMPILING_NOTICE), _opt_level(STEP_OPT_LEVEL):
+        for dispatcher, sig in todo:
+            dispatcher.compile(sig)
     _COMPILE_SECONDS.setdefault(tag, time.perf_counter() - t0)
 
 
@@ -785,15 +779,29 @@ class KernelVariant:
     @classmethod
     def of(cls, I: np.ndarray, F: np.ndarray) -> KernelVariant:
         """The variant of the run with int table ``I`` and float buffer ``F`` (I_*)."""
-        flexible = bool(I[I_FLEX])
-        n, fkind = int(I[I_N]), int(I[I_FKIND])
+        n = int(I[I_N])
         ftable = F[I[I_FT] : I[I_FT] + 6 * n].reshape((6, n))
+        return cls._from(
+            bool(I[I_FLEX]), bool(I[I_SYMP]), bool(I[I_IMPL]), bool(I[I_SENS]),
+            int(I[I_FKIND]), ftable,
+        )  # fmt: skip
+
+    @classmethod
+    def of_spec(cls, spec) -> KernelVariant:
+        """The variant a :class:`~fjr_pin.loop.simulation.RunSpec` will run, before its
+        buffers exist (the same as :meth:`of` on them: tested)."""
+        fkind, ftable = spec.plant._compiled_friction()
+        return cls._from(
+            bool(spec.plant.flexible), spec.integrator == "symplectic",
+            spec.integrator == "implicit", not spec.sensors.ideal, int(fkind),
+            np.asarray(ftable, dtype=float).reshape((6, spec.nv)),
+        )  # fmt: skip
+
+    @classmethod
+    def _from(cls, flexible, symplectic, implicit, sensed, fkind, ftable) -> KernelVariant:
         curves = not flexible and fkind == FRICTION_CURVE
         set_valued = curves and bool(friction_is_set_valued(fkind, ftable))
-        return cls(
-            flexible, bool(I[I_SYMP]), flexible and bool(I[I_IMPL]), bool(I[I_SENS]), curves,
-            set_valued,
-        )  # fmt: skip
+        return cls(flexible, symplectic, flexible and implicit, sensed, curves, set_valued)
 
     def key(self) -> str:
         """The kernel-key suffix, e.g. ``"|rigid"`` or ``"|flexible|implicit|sensed"``."""

@@ -37,6 +37,7 @@ from fjr_pin.loop.step import (
     record_friction_into,
     record_sample_into,
 )
+from fjr_pin.loop.warm import compile_cold_kernels
 from fjr_pin.model.urdf_checks import substep_advice
 from fjr_pin.physics.implicit import implicit_step
 from fjr_pin.physics.plant import Plant, state_is_valid
@@ -566,6 +567,8 @@ def _prepare_compiled(spec: RunSpec, x):
     run = None
     if why is None:
         sensing = sensor_run(spec)
+        with slow_notice(fast.COMPILING_NOTICE):  # empty caches: on two cores
+            compile_cold_kernels(spec)
         step0, _, _ = measure_step(spec, x, 0, np.zeros(spec.nv), sensing)
         _reset_components(spec, step0)
         run, why = fast.prepare(spec, sensing)
