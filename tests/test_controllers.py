@@ -247,15 +247,18 @@ def test_report_experiment_sticks_within_static_friction(planar_2r):
 @pytest.mark.parametrize("name", ["panda", "ur5", "pendulum_1dof"])
 def test_gravity_table_equals_pinocchio_gravity_per_row(name, rows, rng):
     """The batched g(q_d) of a moving reference is Pinocchio's computeGeneralizedGravity
-    of every row (the RNEA at zero velocity and acceleration adds only exact zeros),
-    also for one joint and one row (where a (1, N) array is both C and F ordered)."""
+    of every row to round-off, also for one joint and one row (where a (1, N) array is
+    both C and F ordered), and a row alone gives the bits it gives in a table (the
+    per-step path of MotorPD and the compiled loop's table agree)."""
     arm = fp.RobotArm.from_name(name)
     q = rng.uniform(-1.5, 1.5, (rows, arm.nv))
-    table = gravity_table(arm.model, q)
+    table = gravity_table(arm, q)
     data = arm.model.createData()
     expected = np.array([pin.computeGeneralizedGravity(arm.model, data, row) for row in q])
     assert table.shape == (rows, arm.nv)
     np.testing.assert_allclose(table, expected, rtol=0, atol=1e-12)
+    for k in range(rows):
+        assert np.array_equal(gravity_table(arm, q[k]), table[k : k + 1])
 
 
 def test_gravity_table_leaves_fork_usable(panda, rng):
@@ -263,7 +266,7 @@ def test_gravity_table_leaves_fork_usable(panda, rng):
     and returns (after rneaInParallel on 2 threads such a child hangs)."""
     import multiprocessing as mp
 
-    gravity_table(panda.model, rng.uniform(-1, 1, (20, panda.nv)))
+    gravity_table(panda, rng.uniform(-1, 1, (20, panda.nv)))
     ctx = mp.get_context("fork")
     with ctx.Pool(1) as pool:
         result = pool.apply_async(_gravity_of_zero, (panda.nv,))
@@ -273,7 +276,7 @@ def test_gravity_table_leaves_fork_usable(panda, rng):
 
 def _gravity_of_zero(n):
     arm = fp.RobotArm.from_name("panda")
-    return gravity_table(arm.model, np.zeros((3, n)))[1]
+    return gravity_table(arm, np.zeros((3, n)))[1]
 
 
 def test_reprs_are_compact_and_exact():

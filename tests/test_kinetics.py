@@ -193,6 +193,24 @@ def test_rows_into_is_into_row_by_row(panda, rng):
         assert np.array_equal(g[k], g_k)
 
 
+@pytest.mark.parametrize("label, build", _arms(), ids=[a[0] for a in _arms()])
+def test_gravity_rows_is_the_recursions_g_and_pinocchios(label, build):
+    """The gravity pass alone (what a controller's g(q_d) table uses) gives the bits of
+    the full recursion's g at any velocity, and Pinocchio's computeGeneralizedGravity
+    to round-off, on 1,000 random states of every arm, a tree and every joint type."""
+    arm = build()
+    kin = ArmKinetics(arm.model)
+    rng = np.random.default_rng(7)
+    Q = np.array([arm.random_configuration(rng) for _ in range(N_STATES)])
+    G = kin.gravity_rows(Q)
+    data = arm.model.createData()
+    for k in range(N_STATES):
+        assert np.array_equal(G[k], kin(Q[k], rng.normal(0, 2, arm.nv))[2])
+        expected = pin.computeGeneralizedGravity(arm.model, data, Q[k])
+        scale = max(np.linalg.norm(expected), 1.0)  # a zero g on a horizontal arm
+        assert _rel(G[k], expected, scale) < 1e-12
+
+
 @pytest.mark.parametrize(
     "label, build", _arms()[2:3] + _arms()[-2:], ids=["panda", "tree", "mixed"]
 )

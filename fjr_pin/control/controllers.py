@@ -219,7 +219,7 @@ class MotorPD(_PD):
             return np.zeros_like(qd)
         if self._plant is None:
             raise ParameterError("MotorPD: bind(plant) before use (simulate does it).")
-        return self._plant.arm.gravity_torque(qd)
+        return gravity_table(self._plant.arm, np.asarray(qd, dtype=float)[None, :])[0]
 
     def _targets(self, qd, dqd):
         """(θ_d, θ̇_d, g(q_d)) for the link reference (q_d, q̇_d)."""
@@ -273,8 +273,8 @@ def _reference_table(ctl, plant, dt, n_steps, gravity):
     """[q_d, q̇_d, g(q_d)] per step, shape (n_steps + 1, 3n), or (1, 3n) if constant.
 
     A :class:`~fjr_pin.control.trajectories.Sine` is evaluated on the whole time axis at once
-    (the same expression as per step); other callables once per step; g(q_d) by one
-    ``computeGeneralizedGravity`` per step (only when ``gravity``).
+    (the same expression as per step); other callables once per step; g(q_d) by
+    :func:`gravity_table` (only when ``gravity``), as the per-step path computes it.
     """
     from fjr_pin.control.trajectories import Sine
 
@@ -298,27 +298,23 @@ def _reference_table(ctl, plant, dt, n_steps, gravity):
     if gravity:
         arm = plant.arm
         arm._q(table[0, :n])  # the per-step path's input check, once
-        table[:, 2 * n :] = gravity_table(arm.model, table[:, :n])
+        table[:, 2 * n :] = gravity_table(arm, table[:, :n])
     return table
 
 
-def gravity_table(model, q_rows: np.ndarray) -> np.ndarray:
-    """g(q) for every row of q_rows (N, nq) -> (N, nv) [N·m].
+def gravity_table(arm, q_rows: np.ndarray) -> np.ndarray:
+    """g(q) for every row of q_rows (N, nq) -> (N, nv) [N·m] (``arm`` a RobotArm).
 
-    One ``computeGeneralizedGravity`` per row on a scratch Data (the arm's own data
-    stays intact), ~0.9 µs a row for the panda. Not ``rneaInParallel``: it is only
-    ~5 % faster on one thread (the full RNEA does more work than the gravity pass),
-    it sets the process-wide OpenMP thread count (``omp_set_num_threads``), with two
-    threads its worker pool makes a later ``fork`` hang, and Pinocchio builds without
-    OpenMP do not have it.
+    By the gravity pass of the O(n) kinetics recursion
+    (:meth:`fjr_pin.model.kinetics.ArmKinetics.gravity_rows`, one compiled loop over the
+    rows on the kinetics' scratch: the arm's Pinocchio data stays intact): Pinocchio's
+    ``computeGeneralizedGravity`` to round-off at a fraction of its cost per row from
+    Python (benchmarks/step_cost.py), and the same kernel for a whole reference table
+    and for one row of the per-step path, so both loops see the same bits. Not
+    ``rneaInParallel``: it sets the process-wide OpenMP thread count and, with two
+    threads, its worker pool makes a later ``fork`` hang.
     """
-    import pinocchio as pin
-
-    data = model.createData()
-    grav = pin.computeGeneralizedGravity
-    rows = np.ascontiguousarray(q_rows, dtype=float)
-    out = np.array([grav(model, data, q) for q in rows], dtype=float)
-    return out.reshape(rows.shape[0], model.nv)
+    return arm.kinetics.gravity_rows(q_rows)
 
 
 # --------------------------------------------------------------------------- eq. (22) theory

@@ -5,7 +5,9 @@ independent pieces one after the other: the O(n) kinetics recursion
 (:func:`fjr_pin.model.kinetics.coriolis_gravity_into`, which the run's first
 :meth:`~fjr_pin.RobotArm.terms` needs, ~3 s) and the plant step of the kernel
 (:func:`fjr_pin.loop.fast.step_tail` with the friction law, the solves and the
-recording, ~6 s). :func:`compile_cold_kernels` compiles the first in a child process
+recording, ~6 s). :func:`compile_cold_kernels` compiles the first (and, for a flexible
+arm, the gravity pass of a motor PD's g(q_d), and the implicit step's Coriolis matrix
+where it is needed) in a child process
 while this one compiles the second; the child writes numba's on-disk cache, which this
 process then loads instead of compiling. The kernels and their machine code are the
 ones a serial compile gives (the same sources and optimisation levels): only the wall
@@ -43,6 +45,12 @@ def kinetics_signature() -> tuple:
     contiguous arrays) and from the step kernel (``step_terms``: contiguous slices)."""
     f1, f2c, _, _ = _arrays()
     return (f2c, *(f1,) * 7)
+
+
+def gravity_signature() -> tuple:
+    """gravity_rows_into(T, g0, Q, W, G) from ``ArmKinetics.gravity_rows``."""
+    f1, f2c, _, _ = _arrays()
+    return (f2c, f1, f2c, f1, f2c)
 
 
 def matrix_signature() -> tuple:
@@ -102,6 +110,8 @@ def compile_cold_kernels(spec) -> bool:
         jobs.append("kinetics")
     if variant.implicit and is_cold(kinetics.coriolis_matrix_after, matrix_signature()):
         jobs.append("matrix")
+    if variant.flexible and is_cold(kinetics.gravity_rows_into, gravity_signature()):
+        jobs.append("gravity")  # the g(q_d) of a motor PD's reference
     if not jobs or not is_cold(fast.step_tail, tail):
         return False  # nothing to share: compile as before
     child = _spawn(jobs)
@@ -164,6 +174,8 @@ def _child(jobs) -> int:
     for job in jobs:
         if job == "kinetics":
             kinetics.coriolis_gravity_into.compile(kinetics_signature())
+        elif job == "gravity":
+            kinetics.gravity_rows_into.compile(gravity_signature())
         elif job == "matrix":
             from fjr_pin.loop import fast
 

@@ -53,6 +53,7 @@ __all__ = [
     "coriolis_gravity_rows_into",
     "coriolis_matrix_after",
     "coriolis_matrix_work_size",
+    "gravity_rows_into",
     "kinetics_work_size",
 ]
 
@@ -170,6 +171,14 @@ class ArmKinetics:
         float64 C-contiguous. The same kernel as :meth:`into`, so the same numbers."""
         coriolis_gravity_rows_into(self.table, self.gravity, q, v, self.work, cc, g)
 
+    def gravity_rows(self, q) -> np.ndarray:
+        """g [N·m] at every row of q (N, n) as a new (N, n) array, in one compiled loop
+        (:func:`gravity_rows_into`: the g of :meth:`into`, bit for bit)."""
+        q = np.require(q, dtype=float, requirements=("C", "W")).reshape(-1, self.n)
+        g = np.empty_like(q)  # writeable q too: a read-only one would compile once more
+        gravity_rows_into(self.table, self.gravity, q, self.work, g)
+        return g
+
     def __call__(self, q, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(C q̇ [N·m], Cᵀq̇ [N·m], g [N·m]) at (q [rad or m], q̇ [rad/s or m/s]), new arrays."""
         n = self.n
@@ -228,8 +237,8 @@ def _placement_into(T, i, q, W, b, pb):
 
 
 @njit(cache=True, inline="always")
-def _motion_into(T, i, vi, W, b, pb):
-    """S, v = v_parent + S q̇, v × S and a = a_parent + (v × S) q̇ of joint i's row."""
+def _subspace_into(T, i, W, b):
+    """S of joint i in world axes into its row, returned as (linear, angular) parts."""
     R, P = b + _W_R, b + _W_P
     ax, ay, az = T[i, _K_AXIS], T[i, _K_AXIS + 1], T[i, _K_AXIS + 2]
     wx = W[R] * ax + W[R + 1] * ay + W[R + 2] * az  # the axis in world axes
@@ -241,9 +250,17 @@ def _motion_into(T, i, vi, W, b, pb):
         sa = (wx, wy, wz)
     else:  # prismatic along the axis: S = [a; 0]
         sl, sa = (wx, wy, wz), (0.0, 0.0, 0.0)
-    S, V, X, A = b + _W_S, b + _W_V, b + _W_X, b + _W_A
+    S = b + _W_S
     for k in range(3):
         W[S + k], W[S + 3 + k] = sl[k], sa[k]
+    return sl, sa
+
+
+@njit(cache=True, inline="always")
+def _motion_into(T, i, vi, W, b, pb):
+    """S, v = v_parent + S q̇, v × S and a = a_parent + (v × S) q̇ of joint i's row."""
+    sl, sa = _subspace_into(T, i, W, b)
+    S, V, X, A = b + _W_S, b + _W_V, b + _W_X, b + _W_A
     for k in range(6):
         W[V + k] = (W[pb + _W_V + k] if pb >= 0 else 0.0) + W[S + k] * vi
     ux, uy, uz, ox, oy, oz = W[V], W[V + 1], W[V + 2], W[V + 3], W[V + 4], W[V + 5]
@@ -278,15 +295,42 @@ def _inertia_times_into(m, c, Ic, W, u, out):
 
 
 @njit(cache=True, inline="always")
-def _body_into(T, i, W, b):
-    """The body's centre, I_c in world axes, first moment, momentum I v, force I a + v ×* I v."""
-    R, P, C, Ic = b + _W_R, b + _W_P, b + _W_C, b + _W_I
+def _mass_into(T, i, W, b):
+    """The body's centre of mass (world), first moment m c and mass into its row; m."""
+    R, P, C = b + _W_R, b + _W_P, b + _W_C
     m = T[i, _K_MASS]
     lx, ly, lz = T[i, _K_COM], T[i, _K_COM + 1], T[i, _K_COM + 2]
     for k in range(3):
         W[C + k] = W[P + k] + W[R + 3 * k] * lx + W[R + 3 * k + 1] * ly + W[R + 3 * k + 2] * lz
         W[b + _W_MC + k] = m * W[C + k]
     W[b + _W_M] = m
+    return m
+
+
+@njit(cache=True, inline="always")
+def _gravity_of(W, b, gx, gy, gz):
+    """g of joint i = −S · [m g0; (m c) × g0], m and m c its row's subtree sums."""
+    m, mx, my, mz = W[b + _W_M], W[b + _W_MC], W[b + _W_MC + 1], W[b + _W_MC + 2]
+    S = b + _W_S
+    s_g = W[S] * m * gx + W[S + 1] * m * gy + W[S + 2] * m * gz
+    s_g += W[S + 3] * (my * gz - mz * gy) + W[S + 4] * (mz * gx - mx * gz)
+    s_g += W[S + 5] * (mx * gy - my * gx)
+    return -s_g
+
+
+@njit(cache=True, inline="always")
+def _add_mass_to_parent(W, b, pb):
+    """The subtree's first moment and mass (row b) added to its parent's row pb."""
+    for k in range(3):
+        W[pb + _W_MC + k] += W[b + _W_MC + k]
+    W[pb + _W_M] += W[b + _W_M]
+
+
+@njit(cache=True, inline="always")
+def _body_into(T, i, W, b):
+    """The body's centre, I_c in world axes, first moment, momentum I v, force I a + v ×* I v."""
+    R, C, Ic = b + _W_R, b + _W_C, b + _W_I
+    m = _mass_into(T, i, W, b)
     for r in range(3):  # I_c = R I_l Rᵀ, (R I_l) row r first
         a0 = W[R + 3 * r] * T[i, _K_INERTIA] + W[R + 3 * r + 1] * T[i, _K_INERTIA + 3]
         a0 += W[R + 3 * r + 2] * T[i, _K_INERTIA + 6]
@@ -333,20 +377,33 @@ def coriolis_gravity_into(T, g0, q, v, W, c_dq, ct_dq, g):
             s_ct += W[b + _W_X + k] * W[b + _W_H + k]  # (v × S)·h
             s_c += W[b + _W_S + k] * W[b + _W_F + k]
         ct_dq[i], c_dq[i] = s_ct, s_c
-        m, mx, my, mz = W[b + _W_M], W[b + _W_MC], W[b + _W_MC + 1], W[b + _W_MC + 2]
-        S = b + _W_S  # g = −S · [m g0; (m c) × g0]
-        s_g = W[S] * m * gx + W[S + 1] * m * gy + W[S + 2] * m * gz
-        s_g += W[S + 3] * (my * gz - mz * gy) + W[S + 4] * (mz * gx - mx * gz)
-        s_g += W[S + 5] * (mx * gy - my * gx)
-        g[i] = -s_g
+        g[i] = _gravity_of(W, b, gx, gy, gz)
         if par >= 0:
             pb = _W_STRIDE * par
             for k in range(6):
                 W[pb + _W_H + k] += W[b + _W_H + k]
                 W[pb + _W_F + k] += W[b + _W_F + k]
-            for k in range(3):
-                W[pb + _W_MC + k] += W[b + _W_MC + k]
-            W[pb + _W_M] += m
+            _add_mass_to_parent(W, b, pb)
+
+
+@njit(cache=True)
+def gravity_rows_into(T, g0, Q, W, G):
+    """g(q) at every row of Q (N, n) into G (N, n) [N·m]: the gravity part of
+    :func:`coriolis_gravity_into` alone (placements, axes, masses; no velocity), the
+    same arithmetic, so the same bits as its g. W: ``kinetics_work_size(n)`` floats."""
+    n = Q.shape[1]
+    gx, gy, gz = g0[0], g0[1], g0[2]
+    for r in range(Q.shape[0]):
+        for i in range(n):
+            b, par = _W_STRIDE * i, int(T[i, _K_PARENT])
+            _placement_into(T, i, Q[r, i], W, b, _W_STRIDE * par if par >= 0 else -1)
+            _subspace_into(T, i, W, b)
+            _mass_into(T, i, W, b)
+        for i in range(n - 1, -1, -1):
+            b, par = _W_STRIDE * i, int(T[i, _K_PARENT])
+            G[r, i] = _gravity_of(W, b, gx, gy, gz)
+            if par >= 0:
+                _add_mass_to_parent(W, b, _W_STRIDE * par)
 
 
 @njit(cache=True)
