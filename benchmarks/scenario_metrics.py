@@ -42,6 +42,14 @@ the branch point 4924303 (which already differed from 180d6be's file in 87 value
 every loop unchanged, seed-dob, friction-observer and dob-frequency bit-identical, and
 collision's and tomei-pd's metrics moved at round-off (≤ 2.4e-12 relative; tomei-pd's
 final errors by 3.8e-17 and 6.6e-16 absolute), see benchmarks/README.md.
+``scenario_metrics_fa7371f.json``: after g(q_d) of a motor PD's reference came from the
+kinetics recursion's gravity pass instead of ``computeGeneralizedGravity`` (issue 24,
+seventh session). Against a recording of its parent 4eaa491 (which differs from
+a302088's file only in collision's two event counts, 3 -> 1, the event merge of issue
+20): seed-dob, friction-observer and dob-frequency bit-identical; 9 metrics of
+collision and tomei-pd moved by ≤ 1.2e-12 relative, tomei-pd's near-zero final error
+by 9e-17 absolute; the flexible loops' signals moved at round-off, and every
+compiled/Python pair that was identical is still identical.
 """
 
 from __future__ import annotations
