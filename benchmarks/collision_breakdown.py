@@ -6,11 +6,10 @@ friction observer, momentum observer + CollisionDetector, MotorPD) is timed as
 wrapping them: the controller's reference table (g(q_d) per step), the noise draw,
 the compiled loop (Pinocchio calls + kernel + loads), the detector's
 ``compiled_finish`` (F̂ after the run); in a second run the step kernel's and the
-loads kernel's calls (``step_kernel``, ``loads_kernel``). The floor (three calls), the
-six calls a step made before issue 24 and the three it makes since (``calls_now``: crba
-at the true and at the measured state, ``computeCoriolisMatrix`` at the true one for the
-default integrator="implicit"; C q̇, Cᵀq̇ and g are in the step kernel) are timed alone
-at the same state. Every number is µs per control step of the run (a part run once per
+loads kernel's calls (``step_kernel``, ``loads_kernel``). The floor (three calls) and the
+six calls a step made before issue 24 are timed alone at the same state; the step
+makes none from Python now (``calls_now`` = 0: M, C q̇, Cᵀq̇, g and C are computed in
+the step kernel). Every number is µs per control step of the run (a part run once per
 run is divided by the steps).
 
 Usage: ``python benchmarks/collision_breakdown.py [--repeat 5] [--json] [--cpu]``; medians.
@@ -72,19 +71,11 @@ def _pinocchio_us(arm, calls: int, n_iter: int = 20000) -> float:
 
 
 def _calls_now_us(arm, n_iter: int = 20000) -> float:
-    """µs of the calls a collision-setting step makes since issue 24: crba on two Datas
-    (true and measured state) and computeCoriolisMatrix on the true one."""
-    m = arm.model
-    d, dm = arm.data, m.createData()
-    q = arm.home()
-    v = np.full(arm.nv, 0.3)
-    crba, cor = pin.crba, pin.computeCoriolisMatrix
-    t0 = CLOCK()
-    for _ in range(n_iter):
-        crba(m, dm, q)
-        crba(m, d, q)
-        cor(m, d, q, v)
-    return (CLOCK() - t0) / n_iter * 1e6
+    """µs of the Pinocchio calls a collision-setting step makes from Python now: none
+    since the seventh session (M, C q̇, Cᵀq̇, g and the implicit step's C at the true and
+    the measured state all come from the kinetics kernels inside the step kernel; until
+    then crba on two Datas). Kept as a key so that earlier runs' tables compare."""
+    return 0.0
 
 
 def one_run() -> dict[str, float]:

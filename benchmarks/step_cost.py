@@ -204,11 +204,16 @@ def time_calls(arm, n_iter) -> dict:
             f()
         res[name] = (time.perf_counter() - t0) / n_iter * 1e6
     loop = _kinetics_loop()
-    loop(T, g0, q, v, W, c, ct, g, 1)
-    t0 = time.perf_counter()
-    loop(T, g0, q, v, W, c, ct, g, n_iter)
-    res["kinetics_in_kernel"] = (time.perf_counter() - t0) / n_iter * 1e6
+    M = np.empty((arm.nv, arm.nv), order="F")
+    for key, mass in (("kinetics_in_kernel", False), ("kinetics_and_mass_in_kernel", True)):
+        loop(T, g0, q, v, W, c, ct, g, kin.matrix_work, M, mass, 1)
+        t0 = time.perf_counter()
+        loop(T, g0, q, v, W, c, ct, g, kin.matrix_work, M, mass, n_iter)
+        res[key] = (time.perf_counter() - t0) / n_iter * 1e6
     res["crba_plus_kinetics"] = res["crba"] + res["kinetics_in_kernel"]
+    # M as well, inside the kernel (mass_matrix_after): what a step computes since the
+    # seventh session instead of calling crba from Python
+    res["mass_in_kernel"] = res["kinetics_and_mass_in_kernel"] - res["kinetics_in_kernel"]
     return res
 
 
@@ -216,16 +221,19 @@ _LOOP = []
 
 
 def _kinetics_loop():
-    """A compiled loop over the kinetics kernel (its cost without the Python call)."""
+    """A compiled loop over the kinetics kernel, with the mass matrix after it or not
+    (their cost without the Python call)."""
     if not _LOOP:
         from numba import njit
 
-        from fjr_pin.model.kinetics import coriolis_gravity_into
+        from fjr_pin.model.kinetics import coriolis_gravity_into, mass_matrix_after
 
         @njit(cache=False)
-        def loop(T, g0, q, v, W, c, ct, g, n):
+        def loop(T, g0, q, v, W, c, ct, g, WI, M, mass, n):
             for _ in range(n):
                 coriolis_gravity_into(T, g0, q, v, W, c, ct, g)
+                if mass:
+                    mass_matrix_after(T, W, WI, M)
 
         _LOOP.append(loop)
     return _LOOP[0]
@@ -702,7 +710,7 @@ def print_table(res) -> None:
         print(
             f"  first call: {res['compile_cold_s']:.1f} s with empty caches, "
             f"{res['compile_warm_s']:.2f} s cached; cold_start_s (fjr-pin demo, empty caches) "
-            f"{res['cold_start_s']:.1f} s wall, {res['cold_start_cpu_s']:.1f} s CPU (target <= 10)"
+            f"{res['cold_start_s']:.1f} s wall, {res['cold_start_cpu_s']:.1f} s CPU (target <= 8)"
         )
     print("per-step cost against joints:")
     for name, d in res["dof"].items():
@@ -718,8 +726,9 @@ def print_table(res) -> None:
         if "calls_us" in d:
             c = d["calls_us"]
             print(
-                f"  {'':26s} crba {c['crba']:.2f} + kinetics {c['kinetics_in_kernel']:.2f} us "
-                f"(Coriolis {c['computeCoriolisMatrix']:.2f}, gravity "
+                f"  {'':26s} in the kernel: kinetics {c['kinetics_in_kernel']:.2f} + M "
+                f"{c['mass_in_kernel']:.2f} us (crba {c['crba']:.2f}, Coriolis "
+                f"{c['computeCoriolisMatrix']:.2f}, gravity "
                 f"{c['computeGeneralizedGravity']:.2f}, rnea {c['rnea']:.2f} us)"
             )
     print(

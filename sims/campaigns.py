@@ -87,7 +87,6 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 from numba import njit
 
 import fjr_pin as fp
@@ -471,15 +470,9 @@ def _replay(arm, plant, config: CampaignConfig, meas: Measurement, tau_m: np.nda
     """
     n, dt = arm.nv, config.dt
     N = len(meas.t)
-    Ms, Cs, gs = np.empty((N, n, n)), np.empty((N, 2, n)), np.empty((N, n))
-    # M, C q̇, Cᵀq̇, g of arm.terms at each measured state: crba (it fills the whole
-    # symmetric M) and the O(n) recursion (fjr_pin.model.kinetics), as the loop does
-    model, data, kin = arm.model, arm.data, arm.kinetics
-    q_meas = np.ascontiguousarray(meas.q, dtype=float)
-    dq_meas = np.ascontiguousarray(meas.dq, dtype=float)
-    for k in range(N):
-        Ms[k] = pin.crba(model, data, q_meas[k])
-    kin.rows_into(q_meas, dq_meas, Cs, gs)  # the kernel of kin.into, row after row
+    # M, C q̇, Cᵀq̇, g of arm.terms at each measured state: the O(n) recursion
+    # (fjr_pin.model.kinetics) row after row, as the loop computes them
+    Cs, gs, Ms = arm.kinetics.terms_rows(meas.q, meas.dq)
     T0 = arm.terms_unchecked(meas.q[0], meas.dq[0])
     m0 = Measurement(
         float(meas.t[0]), meas.q[0], meas.dq[0], meas.theta[0], meas.dtheta[0], meas.tau_j[0]

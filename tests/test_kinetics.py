@@ -193,6 +193,46 @@ def test_rows_into_is_into_row_by_row(panda, rng):
         assert np.array_equal(g[k], g_k)
 
 
+def test_terms_rows_is_robotarm_terms_row_by_row(panda, rng):
+    """The log driver of M, C q̇, Cᵀq̇ and g (what a campaign's replay uses) gives the
+    bits of RobotArm.terms, the loop's terms, at every row."""
+    N, n = 40, panda.nv
+    Q = np.array([panda.random_configuration(rng) for _ in range(N)])
+    V = rng.normal(0, 2, (N, n))
+    cc, g, M = panda.kinetics.terms_rows(Q, V)
+    for k in range(N):
+        t = panda.terms(Q[k], V[k])
+        assert np.array_equal(M[k], t.M) and np.array_equal(g[k], t.g)
+        assert np.array_equal(cc[k, 0], t.C_dq) and np.array_equal(cc[k, 1], t.CT_dq)
+
+
+@pytest.mark.parametrize("label, build", _arms(), ids=[a[0] for a in _arms()])
+def test_mass_matrix_is_pinocchios_crba(label, build):
+    """M from the recursion's work (:func:`mass_matrix_after`, composite rigid bodies in
+    world axes) against Pinocchio's ``crba`` on 1,000 random states of every arm, a
+    tree (the panda with free fingers) and every joint type: both triangles, symmetric
+    exactly, within 1e-13 of ‖M‖; and what RobotArm.terms returns (what both loops use)."""
+    arm = build()
+    model, data = arm.model, arm.data
+    n = arm.nv
+    kin = ArmKinetics(model)
+    rng = np.random.default_rng(11)
+    M = np.empty((n, n), order="F")
+    worst = 0.0
+    for _ in range(N_STATES):
+        q, v = arm.random_configuration(rng), rng.normal(0, 2, n)
+        kin(q, v)
+        kin.mass_matrix_after_into(M)
+        P = pin.crba(model, data, q)
+        P = np.triu(P) + np.triu(P, 1).T  # Pinocchio fills the upper triangle
+        assert np.array_equal(M, M.T)
+        worst = max(worst, np.abs(M - P).max() / np.abs(P).max())
+    assert worst < 1e-13, worst
+    terms = arm.terms(q, v)
+    assert np.array_equal(terms.M, M) and terms.M.flags.c_contiguous
+    assert np.array_equal(terms.p, terms.M @ v)
+
+
 @pytest.mark.parametrize("label, build", _arms(), ids=[a[0] for a in _arms()])
 def test_gravity_rows_is_the_recursions_g_and_pinocchios(label, build):
     """The gravity pass alone (what a controller's g(q_d) table uses) gives the bits of

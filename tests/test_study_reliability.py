@@ -86,7 +86,7 @@ def test_a_process_killed_mid_write_resumes_without_a_corrupt_batch(tmp_path):
     read-back batch is whole, a finished point is never lost, --resume completes it."""
     script = tmp_path / "sweep_job.py"
     script.write_text(_KILLED_SWEEP)
-    store, n = tmp_path / "store", 150
+    store, n = tmp_path / "store", 400  # enough that three kills cannot miss the sweep
     rng = np.random.default_rng(2026)
     kept = set()
     for delay in rng.uniform(0.0, 0.3, 3):  # after the first new batch, mid-sweep

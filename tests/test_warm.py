@@ -98,6 +98,7 @@ PROBE = textwrap.dedent(
         "expected_kinetics": [str(warm.kinetics_signature())],
         "matrix": list(map(str, kinetics.coriolis_matrix_after.signatures)),
         "expected_matrix": [str(warm.matrix_signature())],
+        "mass": list(map(str, kinetics.mass_matrix_after.signatures)),
         "gravity": list(map(str, kinetics.gravity_rows_into.signatures)),
         "expected_gravity": [str(warm.gravity_signature())],
     }))
@@ -125,6 +126,7 @@ def test_the_signatures_warm_compiles_are_the_ones_the_step_kernel_asks_for(tmp_
     assert got["kinetics"] == got["expected_kinetics"]
     assert got["matrix"] == got["expected_matrix"]
     assert got["gravity"] == got["expected_gravity"]  # the motor PD's g(q_d)
+    assert got["mass"] == got["expected_matrix"]  # M: the same argument types
 
 
 def test_is_cold_sees_compiled_and_cached_kernels():

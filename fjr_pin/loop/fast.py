@@ -1,10 +1,10 @@
 """The compiled path of :func:`fjr_pin.simulate`: one numba kernel per control step.
 
-Per step, Python makes one Pinocchio call, ``crba`` into the arm's ``data.M`` (with
-non-ideal sensors one more at the measured state into a second ``pin.Data``: the M the
-components see). C q̇, Cᵀq̇ and g come from the O(n) recursion of
-:mod:`fjr_pin.model.kinetics` inside the kernel (:func:`step_terms`, issue 24), and so
-does the Coriolis matrix where it is needed as a matrix (``integrator="implicit"``, or a
+Per step, Python makes no Pinocchio call: M, C q̇, Cᵀq̇ and g (at the true state and,
+with non-ideal sensors, at the measured one the components see) come from the O(n)
+recursion of :mod:`fjr_pin.model.kinetics` inside the kernel (:func:`step_terms`,
+issue 24: ``mass_matrix_after`` for M, into Pinocchio's ``data.M``), and so does the
+Coriolis matrix where it is needed as a matrix (``integrator="implicit"``, or a
 component whose spec asks for ``coriolis="matrix"``): Pinocchio's C to round-off,
 written into ``data.C`` (``kinetics.coriolis_matrix_after``). Then
 ONE call of a compiled kernel runs the terms, the observers, the controller,
@@ -18,8 +18,8 @@ functions the Python classes call (``FlexibleJointPlant.fast_step`` ->
 :func:`fjr_pin.control.controllers.pd_law_into`, ``MomentumObserver.update`` ->
 :func:`observers.momentum.momentum_kernel`, ...): each equation is written once.
 The kernel receives its arrays by address (see "buffers" below), so that it makes no
-reference-count traffic; per panda step it costs ~1.1 µs of compute and ~0.1 µs of
-call, against ~3.6 µs for the three Pinocchio calls (``benchmarks/step_cost.py``).
+reference-count traffic (``benchmarks/step_cost.py`` measures a step against the three
+Pinocchio calls it used to need).
 
 The compiled-component protocol (what a controller or observer provides to take
 part) is described in :mod:`fjr_pin.loop.protocols`. ``fjr_pin``
@@ -74,6 +74,7 @@ from fjr_pin.model.kinetics import (
     coriolis_matrix_after,
     coriolis_matrix_work_size,
     kinetics_work_size,
+    mass_matrix_after,
 )
 from fjr_pin.physics.contact import CONTACT_OUT, CONTACT_PAR, BodyContact, body_contact_into
 from fjr_pin.physics.friction import FRICTION_CURVE, friction_is_set_valued
@@ -397,15 +398,17 @@ def step_ref(k, F, I):
 
 
 @njit(cache=True, no_cpython_wrapper=True)
-def step_terms(F, I, sensed, C, Cm, c_true, c_meas):
-    """C q̇, Cᵀq̇, g at the true state (V_C_DQ, V_CT_DQ, V_G) and, with ``sensed``, at the
-    measured one (the _MEAS vectors), by :func:`fjr_pin.model.kinetics.coriolis_gravity_into`;
-    returns the two (2, n) arrays [C q̇; Cᵀ q̇] (true, measured: the same without sensors).
-    With ``c_true`` (``c_meas``) True, also the Coriolis matrix at the true (measured)
-    state into C (Cm), by :func:`fjr_pin.model.kinetics.coriolis_matrix_after`.
+def step_terms(F, I, sensed, M, C, Mm, Cm, c_true, c_meas):
+    """M (into M, data.M), C q̇, Cᵀq̇, g at the true state (V_C_DQ, V_CT_DQ, V_G) and,
+    with ``sensed``, at the measured one (into Mm and the _MEAS vectors), by
+    :func:`fjr_pin.model.kinetics.coriolis_gravity_into` and
+    :func:`~fjr_pin.model.kinetics.mass_matrix_after`; returns the two (2, n) arrays
+    [C q̇; Cᵀ q̇] (true, measured: the same without sensors). With ``c_true``
+    (``c_meas``) True, also the Coriolis matrix at the true (measured) state into C
+    (Cm), by :func:`fjr_pin.model.kinetics.coriolis_matrix_after`.
 
-    What ``computeCoriolisMatrix`` and ``computeGeneralizedGravity`` gave the step before
-    issue 24, without leaving compiled code.
+    What ``crba``, ``computeCoriolisMatrix`` and ``computeGeneralizedGravity`` gave the
+    step before issue 24, without leaving compiled code.
     """
     n, nx = I[I_N], I[I_NX]
     x = F[I[I_X] : I[I_X] + nx]
@@ -420,6 +423,7 @@ def step_terms(F, I, sensed, C, Cm, c_true, c_meas):
     coriolis_gravity_into(
         T, g0, x[a_q : a_q + n], x[a_v : a_v + n], W, cv[:n], cv[n:], vec(F, I, V_G)
     )
+    mass_matrix_after(T, W, WC, M)
     if c_true is not None:
         coriolis_matrix_after(T, W, WC, C)
     if sensed is None:
@@ -431,6 +435,7 @@ def step_terms(F, I, sensed, C, Cm, c_true, c_meas):
     coriolis_gravity_into(
         T, g0, y[s_q : s_q + n], y[s_v : s_v + n], W, cm[:n], cm[n:], vec(F, I, V_G_MEAS)
     )
+    mass_matrix_after(T, W, WC, Mm)
     if c_meas is not None:
         coriolis_matrix_after(T, W, WC, Cm)
     return cv.reshape((2, n)), cm.reshape((2, n))
@@ -621,7 +626,7 @@ from fjr_pin.loop.step import comp_reset_into
 def step(k, p):
     M, C, g, F, I, R = step_buffers(p)
     Mm, Cm, gm = component_terms(p)
-    Cv, Cvm = step_terms(F, I, {sensed}, C, Cm, {c_true}, {c_meas})
+    Cv, Cvm = step_terms(F, I, {sensed}, M, C, Mm, Cm, {c_true}, {c_meas})
     dt = F[0]
     q, dq, th, w, tj = step_head(k, F, I, R, {head})
     tp = vec(F, I, V_TAU_PREV)
@@ -1068,16 +1073,9 @@ class CompiledRun:
             self.loads.close()
 
     def _loop(self, p, P, x, arm, bar):
-        n = self.n
-        a_q = rigid_state_layout(n)[0]  # q leads both plants' states
-        q = x[a_q : a_q + n]
-        model, data, dm = arm.model, arm.data, self.meas_data
-        crba = pin.crba
+        data = arm.data
         sensed = self.sensing is not None  # the kernel of step k senses step k + 1
         if sensed:
-            a = self.blocks["smeas"][0]
-            s_q = signal_layout(n)[0]
-            qm = self.F[a + s_q : a + s_q + n]
             step_sense(0, p)
         pre, need = self.loads.driver(lambda where: self._check_addresses(data, P, where))
         loads, l = step_loads, self.loads.l  # τ_ext after the terms (it reads data.J)
@@ -1086,9 +1084,8 @@ class CompiledRun:
         for k in range(self.n_steps + 1):
             if pre is not None:  # before the terms: a Python load may call Pinocchio
                 pre(k)
-            if sensed:  # M at the measured state, for the components
-                crba(model, dm, qm)
-            crba(model, data, q)  # C q̇, Cᵀq̇, g (and C where needed): step_terms
+            # M, C q̇, Cᵀq̇, g (and C where needed), at the true and the measured state:
+            # the kernel's step_terms (no Pinocchio call per step)
             if need is not None and need[k]:
                 loads(k, p, l)
                 if loads is step_loads:  # compiled by now

@@ -5,9 +5,9 @@ independent pieces one after the other: the O(n) kinetics recursion
 (:func:`fjr_pin.model.kinetics.coriolis_gravity_into`, which the run's first
 :meth:`~fjr_pin.RobotArm.terms` needs, ~3 s) and the plant step of the kernel
 (:func:`fjr_pin.loop.fast.step_tail` with the friction law, the solves and the
-recording, ~6 s). :func:`compile_cold_kernels` compiles the first (and, for a flexible
-arm, the gravity pass of a motor PD's g(q_d), and the implicit step's Coriolis matrix
-where it is needed) in a child process
+recording, ~6 s). :func:`compile_cold_kernels` compiles the first (with the mass
+matrix; for a flexible arm the gravity pass of a motor PD's g(q_d), and the implicit
+step's Coriolis matrix where it is needed) in a child process
 while this one compiles the second; the child writes numba's on-disk cache, which this
 process then loads instead of compiling. The kernels and their machine code are the
 ones a serial compile gives (the same sources and optimisation levels): only the wall
@@ -54,7 +54,8 @@ def gravity_signature() -> tuple:
 
 
 def matrix_signature() -> tuple:
-    """coriolis_matrix_after(T, W, WC, C) with C the step's Fortran-ordered data.C."""
+    """coriolis_matrix_after(T, W, WC, C) and mass_matrix_after(T, W, WC, M) with C, M
+    Fortran-ordered (the step's data.C, data.M; RobotArm.terms uses that order too)."""
     f1, f2c, f2f, _ = _arrays()
     return (f2c, f1, f1, f2f)
 
@@ -108,6 +109,8 @@ def compile_cold_kernels(spec) -> bool:
     jobs = []
     if is_cold(kinetics.coriolis_gravity_into, kinetics_signature()):
         jobs.append("kinetics")
+    if is_cold(kinetics.mass_matrix_after, matrix_signature()):
+        jobs.append("mass")  # M in every run's first terms and step
     if variant.implicit and is_cold(kinetics.coriolis_matrix_after, matrix_signature()):
         jobs.append("matrix")
     if variant.flexible and is_cold(kinetics.gravity_rows_into, gravity_signature()):
@@ -130,9 +133,7 @@ def compile_cold_kernels(spec) -> bool:
 
 def _spawn(jobs):
     """The child compiling ``jobs`` (None if it cannot start)."""
-    import fjr_pin
-
-    root = str(Path(fjr_pin.__file__).resolve().parent.parent)  # this fjr_pin, not another
+    root = str(Path(__file__).resolve().parents[2])  # the folder of this fjr_pin
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
     try:
@@ -174,6 +175,8 @@ def _child(jobs) -> int:
     for job in jobs:
         if job == "kinetics":
             kinetics.coriolis_gravity_into.compile(kinetics_signature())
+        elif job == "mass":
+            kinetics.mass_matrix_after.compile(matrix_signature())
         elif job == "gravity":
             kinetics.gravity_rows_into.compile(gravity_signature())
         elif job == "matrix":

@@ -5,8 +5,8 @@ M(q) (CRBA), C(q, q̇) (``computeCoriolisMatrix``), g(q)
 (``computeGeneralizedGravity``), the generalized momentum p = M q̇ and Cᵀ(q, q̇) q̇ of
 the momentum residual (report eq. 34), forward/inverse dynamics, placements and
 point Jacobians. :meth:`RobotArm.terms` computes what the simulation loop and every
-observer share at one state: M by ``crba``, the rest by the kernels of
-:mod:`fjr_pin.model.kinetics` (the same quantities to round-off).
+observer share at one state by the kernels of :mod:`fjr_pin.model.kinetics` (the
+same quantities as Pinocchio's to round-off).
 
 Property used throughout (and tested): Ṁ = C + Cᵀ, hence ṗ = Cᵀq̇ − g + τ.
 """
@@ -530,10 +530,10 @@ class RobotArm:
     def terms(self, q, dq) -> ModelTerms:
         """M, C, g, Cᵀq̇ and p at (q, q̇).
 
-        M by ``crba``; C q̇, Cᵀq̇, g and C (for code that wants the matrix) by the
-        recursion of :mod:`fjr_pin.model.kinetics` (:attr:`kinetics`; C is Pinocchio's
-        ``computeCoriolisMatrix`` to round-off), the same kernels the compiled loop
-        runs, so both loops see the same bits; p = M q̇.
+        M, C q̇, Cᵀq̇, g and C (for code that wants the matrix, on first read) by the
+        recursion of :mod:`fjr_pin.model.kinetics` (:attr:`kinetics`; M is Pinocchio's
+        ``crba`` and C its ``computeCoriolisMatrix`` to round-off), the same kernels the
+        compiled loop runs, so both loops see the same bits; p = M q̇.
         """
         return self.terms_unchecked(self._q(q), self._dq(dq))
 
@@ -542,12 +542,13 @@ class RobotArm:
         arrays of nv by construction (the simulation loop)."""
         q = np.array(q, dtype=float)  # own copies: the caller may update its arrays in place
         dq = np.array(dq, dtype=float)
-        model, data = self.model, self.data
-        M = pin.crba(model, data, q).copy()
         kin = self.kinetics
         vectors = np.empty((3, self.nv))
         kin.into(q, dq, vectors[0], vectors[1], vectors[2])
         c_dq, ct_dq, g = vectors
+        M = np.empty((self.nv, self.nv), order="F")  # the compiled loop's data.M layout
+        kin.mass_matrix_after_into(M)
+        M = np.ascontiguousarray(M)  # what the Python loop's kernels were compiled for
         # C on first read (the same kernels on the same state: the same bits as at once)
         return ModelTerms(
             q=q, dq=dq, M=M, C=lambda: kin.coriolis_matrix(q, dq), g=g, CT_dq=ct_dq,

@@ -55,6 +55,8 @@ __all__ = [
     "coriolis_matrix_work_size",
     "gravity_rows_into",
     "kinetics_work_size",
+    "mass_matrix_after",
+    "terms_rows_into",
 ]
 
 #: Per joint in the constants table: parent row (−1: the world), kind (0 revolute,
@@ -153,6 +155,11 @@ class ArmKinetics:
         """C q̇, Cᵀq̇, g at (q, q̇) into the three n-vectors (float64, contiguous)."""
         coriolis_gravity_into(self.table, self.gravity, q, v, self.work, c_dq, ct_dq, g)
 
+    def mass_matrix_after_into(self, M) -> None:
+        """M(q) into M (n, n, Fortran-ordered float64, like Pinocchio's data.M) after
+        :meth:`into` at q: :func:`mass_matrix_after` on this instance's work."""
+        mass_matrix_after(self.table, self.work, self.matrix_work, M)
+
     def coriolis_matrix(self, q, v) -> np.ndarray:
         """C(q, q̇) [kg·m²/s], Pinocchio's (``computeCoriolisMatrix``) to round-off, as a
         new (n, n) array: :func:`coriolis_gravity_into` then :func:`coriolis_matrix_after`."""
@@ -170,6 +177,17 @@ class ArmKinetics:
         Cᵀq̇ into ``cc[k, 0]``, ``cc[k, 1]`` (cc: (N, 2, n)), g into ``g[k]`` (N, n); all
         float64 C-contiguous. The same kernel as :meth:`into`, so the same numbers."""
         coriolis_gravity_rows_into(self.table, self.gravity, q, v, self.work, cc, g)
+
+    def terms_rows(self, q, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """([C q̇; Cᵀq̇] (N, 2, n), g (N, n), M (N, n, n)) at every row of q, q̇ (N, n),
+        in one compiled loop (:func:`terms_rows_into`): what :meth:`into` and
+        :meth:`mass_matrix_after_into` give row by row, bit for bit."""
+        q = np.require(q, dtype=float, requirements=("C", "W")).reshape(-1, self.n)
+        v = np.require(v, dtype=float, requirements=("C", "W")).reshape(q.shape)
+        N, n = q.shape
+        cc, g, M = np.empty((N, 2, n)), np.empty((N, n)), np.empty((N, n, n))
+        terms_rows_into(self.table, self.gravity, q, v, self.work, self.matrix_work, cc, g, M)
+        return cc, g, M
 
     def gravity_rows(self, q) -> np.ndarray:
         """g [N·m] at every row of q (N, n) as a new (N, n) array, in one compiled loop
@@ -387,6 +405,16 @@ def coriolis_gravity_into(T, g0, q, v, W, c_dq, ct_dq, g):
 
 
 @njit(cache=True)
+def terms_rows_into(T, g0, Q, V, W, WI, CC, G, MM):
+    """:func:`coriolis_gravity_into` and :func:`mass_matrix_after` at every row k of Q,
+    V (N, n): C q̇, Cᵀq̇ into CC[k, 0], CC[k, 1], g into G[k], M into MM[k] (N, n, n);
+    the bits of ``RobotArm.terms`` row after row (e.g. over a recorded log)."""
+    for k in range(Q.shape[0]):
+        coriolis_gravity_into(T, g0, Q[k], V[k], W, CC[k, 0], CC[k, 1], G[k])
+        mass_matrix_after(T, W, WI, MM[k])
+
+
+@njit(cache=True)
 def gravity_rows_into(T, g0, Q, W, G):
     """g(q) at every row of Q (N, n) into G (N, n) [N·m]: the gravity part of
     :func:`coriolis_gravity_into` alone (placements, axes, masses; no velocity), the
@@ -419,6 +447,7 @@ def _add_inertia_rate(T, i, W, WC, b, c):
     """Body i's I_O, m ċ and İ_O (world axes, world origin) added to its row of WC (which
     holds its children's subtree sums): I_O = I_c + m (cᵀc 1 − c cᵀ), ċ = u + ω × c,
     İ_O = [ω]× I_c − I_c [ω]× + m d/dt(cᵀc 1 − c cᵀ)."""
+    _add_inertia(T, i, W, WC, b, c + _C_IO)
     m = T[i, _K_MASS]
     c0, c1, c2 = W[b + _W_C], W[b + _W_C + 1], W[b + _W_C + 2]
     u0, u1, u2 = W[b + _W_V], W[b + _W_V + 1], W[b + _W_V + 2]
@@ -426,7 +455,6 @@ def _add_inertia_rate(T, i, W, WC, b, c):
     d0 = u0 + o1 * c2 - o2 * c1  # ċ = u + ω × c
     d1 = u1 + o2 * c0 - o0 * c2
     d2 = u2 + o0 * c1 - o1 * c0
-    cc = c0 * c0 + c1 * c1 + c2 * c2
     cd = 2.0 * (c0 * d0 + c1 * d1 + c2 * d2)
     cv, dv, Ic = (c0, c1, c2), (d0, d1, d2), b + _W_I
     for r in range(3):
@@ -444,9 +472,70 @@ def _add_inertia_rate(T, i, W, WC, b, c):
             else:
                 iw = W[Ic + 3 * r] * o1 - W[Ic + 3 * r + 1] * o0
             e = 1.0 if r == k else 0.0
-            WC[c + _C_IO + 3 * r + k] += W[Ic + 3 * r + k] + m * (cc * e - cv[r] * cv[k])
             WC[c + _C_DIO + 3 * r + k] += wi - iw + m * (cd * e - dv[r] * cv[k] - cv[r] * dv[k])
         WC[c + _C_DMC + r] += m * dv[r]
+
+
+@njit(cache=True, inline="always")
+def _composite_times_subspace(W, WI, b, io):
+    """Y S of joint i (row b of W): Y = [M 1, −[mc]×; [mc]×, I_O] the spatial inertia of
+    its subtree at the world origin (M, mc the kinetics pass's subtree sums in W, I_O at
+    WI[io : io + 9])."""
+    M = W[b + _W_M]
+    h0, h1, h2 = W[b + _W_MC], W[b + _W_MC + 1], W[b + _W_MC + 2]
+    S = b + _W_S
+    sl0, sl1, sl2, sa0, sa1, sa2 = W[S], W[S + 1], W[S + 2], W[S + 3], W[S + 4], W[S + 5]
+    a0 = M * sl0 - (h1 * sa2 - h2 * sa1)
+    a1 = M * sl1 - (h2 * sa0 - h0 * sa2)
+    a2 = M * sl2 - (h0 * sa1 - h1 * sa0)
+    a3, a4, a5 = h1 * sl2 - h2 * sl1, h2 * sl0 - h0 * sl2, h0 * sl1 - h1 * sl0
+    a3 += WI[io] * sa0 + WI[io + 1] * sa1 + WI[io + 2] * sa2
+    a4 += WI[io + 3] * sa0 + WI[io + 4] * sa1 + WI[io + 5] * sa2
+    a5 += WI[io + 6] * sa0 + WI[io + 7] * sa1 + WI[io + 8] * sa2
+    return a0, a1, a2, a3, a4, a5
+
+
+@njit(cache=True, inline="always")
+def _add_inertia(T, i, W, WI, b, io):
+    """Body i's rotational inertia about the world origin, I_c + m (cᵀc 1 − c cᵀ), added
+    to WI[io : io + 9] (which holds its children's subtree sums)."""
+    m = T[i, _K_MASS]
+    c0, c1, c2 = W[b + _W_C], W[b + _W_C + 1], W[b + _W_C + 2]
+    cc = c0 * c0 + c1 * c1 + c2 * c2
+    cv, Ic = (c0, c1, c2), b + _W_I
+    for r in range(3):
+        for k in range(3):
+            e = 1.0 if r == k else 0.0
+            WI[io + 3 * r + k] += W[Ic + 3 * r + k] + m * (cc * e - cv[r] * cv[k])
+
+
+@njit(cache=True)
+def mass_matrix_after(T, W, WI, M):
+    """M(q) into M (n, n) [kg·m²], after :func:`coriolis_gravity_into` at q left its
+    work W (placements, axes, bodies and the subtree masses and first moments): the
+    composite-rigid-body algorithm in world axes, M_ij = S_j · Y_i S_i for j = i and
+    each ancestor of i (Y_i the subtree's spatial inertia). WI: ``9 n`` floats of
+    scratch (e.g. the start of the Coriolis-matrix work). Pinocchio's ``crba`` to
+    round-off, with both triangles written."""
+    n = M.shape[0]
+    for k in range(9 * n):
+        WI[k] = 0.0
+    for i in range(n - 1, -1, -1):  # leaves first, as the pass that filled W
+        b, io, par = _W_STRIDE * i, 9 * i, int(T[i, _K_PARENT])
+        _add_inertia(T, i, W, WI, b, io)
+        a = _composite_times_subspace(W, WI, b, io)
+        j = i
+        while j >= 0:  # joint i and its ancestors
+            S = _W_STRIDE * j + _W_S
+            m_ij = (W[S] * a[0] + W[S + 1] * a[1] + W[S + 2] * a[2]
+                    + W[S + 3] * a[3] + W[S + 4] * a[4] + W[S + 5] * a[5])  # fmt: skip
+            M[i, j] = m_ij
+            M[j, i] = m_ij
+            j = int(T[j, _K_PARENT])
+        if par >= 0:
+            pio = 9 * par
+            for k in range(9):
+                WI[pio + k] += WI[io + k]
 
 
 @njit(cache=True, inline="always")
@@ -465,19 +554,12 @@ def _subtree_products(W, WC, b, c):
     f1 = M * xl1 - (h2 * xa0 - h0 * xa2)
     f2 = M * xl2 - (h0 * xa1 - h1 * xa0)
     f3, f4, f5 = h1 * xl2 - h2 * xl1, h2 * xl0 - h0 * xl2, h0 * xl1 - h1 * xl0
-    a0 = M * sl0 - (h1 * sa2 - h2 * sa1)
-    a1 = M * sl1 - (h2 * sa0 - h0 * sa2)
-    a2 = M * sl2 - (h0 * sa1 - h1 * sa0)
-    a3, a4, a5 = h1 * sl2 - h2 * sl1, h2 * sl0 - h0 * sl2, h0 * sl1 - h1 * sl0
     y0, y1, y2 = -(p1 * sa2 - p2 * sa1), -(p2 * sa0 - p0 * sa2), -(p0 * sa1 - p1 * sa0)
     y3, y4, y5 = p1 * sl2 - p2 * sl1, p2 * sl0 - p0 * sl2, p0 * sl1 - p1 * sl0
     io, di = c + _C_IO, c + _C_DIO
     f3 += WC[io] * xa0 + WC[io + 1] * xa1 + WC[io + 2] * xa2
     f4 += WC[io + 3] * xa0 + WC[io + 4] * xa1 + WC[io + 5] * xa2
     f5 += WC[io + 6] * xa0 + WC[io + 7] * xa1 + WC[io + 8] * xa2
-    a3 += WC[io] * sa0 + WC[io + 1] * sa1 + WC[io + 2] * sa2
-    a4 += WC[io + 3] * sa0 + WC[io + 4] * sa1 + WC[io + 5] * sa2
-    a5 += WC[io + 6] * sa0 + WC[io + 7] * sa1 + WC[io + 8] * sa2
     y3 += WC[di] * sa0 + WC[di + 1] * sa1 + WC[di + 2] * sa2
     y4 += WC[di + 3] * sa0 + WC[di + 4] * sa1 + WC[di + 5] * sa2
     y5 += WC[di + 6] * sa0 + WC[di + 7] * sa1 + WC[di + 8] * sa2
@@ -491,7 +573,7 @@ def _subtree_products(W, WC, b, c):
           f3 + 0.5 * (y3 + z3), f4 + 0.5 * (y4 + z4), f5 + 0.5 * (y5 + z5))  # fmt: skip
     bj = (0.5 * (y0 - z0), 0.5 * (y1 - z1), 0.5 * (y2 - z2),
           0.5 * (y3 - z3), 0.5 * (y4 - z4), 0.5 * (y5 - z5))  # fmt: skip
-    return fv, bj, (a0, a1, a2, a3, a4, a5)
+    return fv, bj, _composite_times_subspace(W, WC, b, io)
 
 
 @njit(cache=True)
