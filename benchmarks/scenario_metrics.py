@@ -50,6 +50,13 @@ a302088's file only in collision's two event counts, 3 -> 1, the event merge of 
 collision and tomei-pd moved by ≤ 1.2e-12 relative, tomei-pd's near-zero final error
 by 9e-17 absolute; the flexible loops' signals moved at round-off, and every
 compiled/Python pair that was identical is still identical.
+``scenario_metrics_0aaf75d.json``: after M came from the kinetics work
+(``mass_matrix_after``) instead of ``crba`` in both loops (issue 24, seventh session).
+Against fa7371f: 52 metrics of all five scenarios moved at round-off, ≤ 2.9e-10
+relative where the value is not itself at the round-off floor (a stick-slip
+oscillation of friction-observer, 0.0076414069267 -> 0.0076414069244, the largest),
+≤ 1.2e-11 absolute everywhere; every compiled/Python pair that was identical is still
+identical.
 """
 
 from __future__ import annotations
