@@ -138,9 +138,10 @@ def test_is_cold_sees_compiled_and_cached_kernels():
     assert warm.is_cold(kinetics.coriolis_gravity_into, warm.matrix_signature())  # never asked
 
 
-def test_the_child_exits_when_its_parent_closes_the_pipe():
+def test_the_child_exits_when_its_parent_closes_the_pipe(tmp_path, monkeypatch):
     """The lifeline: the child's stdin is the parent's pipe; closed, it exits at once
-    (before any compile finishes)."""
+    (before its compile, into an empty cache, can finish)."""
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "nb"))
     child = warm._spawn(["kinetics"])
     assert child is not None
     time.sleep(0.5)
