@@ -13,11 +13,11 @@ from __future__ import annotations
 import json
 import os
 import re
-import time
 
 import browser as br  # tests/browser.py (pytest puts tests/ on sys.path)
 import numpy as np
 import pytest
+from helpers import process_gone
 
 import fjr_pin
 from fjr_pin.errors import ParameterError
@@ -367,15 +367,8 @@ def test_live_viewer_starts_and_stops(planar):
         with pytest.raises(ParameterError):
             viewer.display(np.zeros(3))
     assert not viewer.running
-    # The process is gone (reaped): signalling it fails.
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline:
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.05)
-    else:
+    # The process is gone: signalling it fails (or it is a zombie for its reaper).
+    if not process_gone(pid, 10):
         pytest.fail(f"meshcat server {pid} still alive after close()")
     viewer.close()  # idempotent
     with pytest.raises(RuntimeError, match="closed"):

@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 import pytest
+from helpers import process_gone
 
 import fjr_pin as fp
 from fjr_pin.loop import fast, simulation, warm
@@ -167,19 +168,8 @@ def test_the_child_dies_with_its_parent(tmp_path):
         [sys.executable, "-c", ORPHAN], env=env, capture_output=True, text=True, check=True
     ).stdout
     pid = int(out.split()[0])
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return
-        try:  # reaped by init; a zombie counts as gone
-            with open(f"/proc/{pid}/stat") as f:
-                if f.read().split(") ", 1)[1].startswith("Z"):
-                    return
-        except OSError:
-            return
-        time.sleep(0.2)
+    if process_gone(pid, 30):
+        return
     os.kill(pid, signal.SIGKILL)
     pytest.fail(f"the compile child {pid} outlived its parent by 30 s")
 
