@@ -178,15 +178,14 @@ def test_coriolis_transpose_is_the_kinetic_energy_gradient(panda, rng):
         np.testing.assert_allclose(kin(q, v)[1], grad, rtol=1e-7, atol=1e-8)
 
 
-def test_rows_into_is_into_row_by_row(panda, rng):
+def test_terms_rows_is_into_row_by_row(panda, rng):
     """The log driver (one compiled loop over the rows, what a replay uses) gives the
     per-state kernel's bits: the same arithmetic, only the loop moved."""
     kin = ArmKinetics(panda.model)
     N, n = 50, panda.nv
     Q = np.array([panda.random_configuration(rng) for _ in range(N)])
     V = rng.normal(0, 2, (N, n))
-    cc, g = np.empty((N, 2, n)), np.empty((N, n))
-    kin.rows_into(Q, V, cc, g)
+    cc, g, _ = kin.terms_rows(Q, V)
     for k in range(N):
         c_dq, ct_dq, g_k = kin(Q[k], V[k])
         assert np.array_equal(cc[k, 0], c_dq) and np.array_equal(cc[k, 1], ct_dq)

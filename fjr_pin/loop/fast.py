@@ -1046,18 +1046,13 @@ class CompiledRun:
 
     def run(self, x0, loads, arm, dt, bar=None):
         """Drive the loop; returns (status, k) with status 0 on success."""
-        n = self.n
         x = self.x
         x[:] = x0
         model, data = arm.model, arm.data
-        a_q = rigid_state_layout(n)[0]  # q leads both plants' states
-        pin.crba(model, data, x[a_q : a_q + n])
         # the terms at the measured state go to a Data of their own (with sensors)
         self.meas_data = dm = model.createData() if self.sensing is not None else data
-        if dm is not data:
-            pin.crba(model, dm, x[a_q : a_q + n])
-        # data.M/C are views of Pinocchio's own buffers: crba writes M, the kernel C (where
-        # a part needs the matrix) and g (step_terms).
+        # data.M/C are views of Pinocchio's own buffers: the kernel writes M, C (where a
+        # part needs the matrix) and g into them every step (step_terms), before any read.
         P = self.address_table(data, dm)
         p = int(P.ctypes.data)
         g, gm = self._gravity_vectors()

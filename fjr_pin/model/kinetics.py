@@ -50,7 +50,6 @@ __all__ = [
     "ArmKinetics",
     "KIN_STRIDE",
     "coriolis_gravity_into",
-    "coriolis_gravity_rows_into",
     "coriolis_matrix_after",
     "coriolis_matrix_work_size",
     "gravity_rows_into",
@@ -171,12 +170,6 @@ class ArmKinetics:
         C = np.empty((n, n))
         coriolis_matrix_after(self.table, self.work, self.matrix_work, C)
         return C
-
-    def rows_into(self, q, v, cc, g) -> None:
-        """:meth:`into` at every row of q, q̇ (N, n), in one compiled loop: C q̇ and
-        Cᵀq̇ into ``cc[k, 0]``, ``cc[k, 1]`` (cc: (N, 2, n)), g into ``g[k]`` (N, n); all
-        float64 C-contiguous. The same kernel as :meth:`into`, so the same numbers."""
-        coriolis_gravity_rows_into(self.table, self.gravity, q, v, self.work, cc, g)
 
     def terms_rows(self, q, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """([C q̇; Cᵀq̇] (N, 2, n), g (N, n), M (N, n, n)) at every row of q, q̇ (N, n),
@@ -432,14 +425,6 @@ def gravity_rows_into(T, g0, Q, W, G):
             G[r, i] = _gravity_of(W, b, gx, gy, gz)
             if par >= 0:
                 _add_mass_to_parent(W, b, _W_STRIDE * par)
-
-
-@njit(cache=True)
-def coriolis_gravity_rows_into(T, g0, Q, V, W, CC, G):
-    """:func:`coriolis_gravity_into` at every row k of Q, V (N, n): C q̇, Cᵀq̇ into
-    CC[k, 0], CC[k, 1] (CC: (N, 2, n)) and g into G[k] (e.g. over a recorded log)."""
-    for k in range(Q.shape[0]):
-        coriolis_gravity_into(T, g0, Q[k], V[k], W, CC[k, 0], CC[k, 1], G[k])
 
 
 @njit(cache=True, inline="always")
