@@ -180,3 +180,26 @@ def test_off_switch_and_single_core(monkeypatch):
     monkeypatch.setenv("FJR_PIN_PARALLEL_COMPILE", "1")
     monkeypatch.setattr(os, "cpu_count", lambda: 1)
     assert not warm.enabled()
+
+
+def test_a_variant_is_looked_at_once_per_process(monkeypatch):
+    """The checks (the on-disk cache index of step_tail among them) run on a variant's
+    first run only: a second spec of the same variant returns at once, another variant
+    is checked."""
+    calls = []
+    monkeypatch.setattr(warm, "_LOOKED_AT", set())
+    monkeypatch.setattr(warm, "is_cold", lambda d, s: calls.append(d) or False)
+    monkeypatch.setattr(warm, "enabled", lambda: True)
+    plants = _plants()
+
+    def spec(plant):
+        ctl = fp.MotorPD(50.0, 5.0, [0.3, -0.2]) if plant.flexible else fp.JointPDGravity(50.0, 5.0, [0.3, -0.2])  # fmt: skip
+        return run_spec(plant, ctl, 0.01, 1e-3, integrator="semi-implicit")
+
+    assert not warm.compile_cold_kernels(spec(plants["rigid"]))
+    first = len(calls)
+    assert first > 0
+    assert not warm.compile_cold_kernels(spec(plants["rigid"]))
+    assert len(calls) == first  # the same variant: nothing checked again
+    assert not warm.compile_cold_kernels(spec(plants["flexible"]))
+    assert len(calls) > first  # another variant: checked

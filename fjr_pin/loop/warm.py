@@ -32,6 +32,12 @@ from pathlib import Path
 #: this process compiles the kinetics itself).
 CHILD_TIMEOUT_S = 300.0
 
+#: The kernel variants this process has already looked at: a later run of one of them
+#: finds its kernels compiled (by the first run) and skips the checks (0.6 ms a run:
+#: the on-disk cache index of ``fast.step_tail`` is read when its overload is not in
+#: this process, as when it is compiled into the step kernel only).
+_LOOKED_AT: set = set()
+
 
 def _arrays():
     from numba import types
@@ -105,6 +111,9 @@ def compile_cold_kernels(spec) -> bool:
     if not enabled():
         return False
     variant = fast.KernelVariant.of_spec(spec)
+    if variant in _LOOKED_AT:
+        return False
+    _LOOKED_AT.add(variant)
     tail = step_tail_signature(variant)
     jobs = []
     if is_cold(kinetics.coriolis_gravity_into, kinetics_signature()):
