@@ -139,11 +139,11 @@ def joint_links(arm: RobotArm) -> list[str]:
 def identify_force(arm: RobotArm, q, link: str, point, r) -> tuple[np.ndarray, float]:
     """(F̂ [N], cond): least-squares solution of r = J_cᵀ F at a point of a link.
 
-    J_c is the 3×nv world-aligned point Jacobian (:func:`fjr_pin.physics.loads.point_jacobian`,
-    the one the loads use); cond = σ_max/σ_min of J_c (``inf`` when J_c has rank < 3;
+    J_c is the 3×nv world-aligned point Jacobian (:meth:`fjr_pin.physics.loads.PointJacobian.rows`:
+    the loads' Jacobian to round-off, from the kinetics' placements); cond = σ_max/σ_min of J_c (``inf`` when J_c has rank < 3;
     F̂ is then the minimum-norm solution).
     """
-    J = point_jacobian(arm, link, point).at(arm._q(q))
+    J = point_jacobian(arm, link, point).rows(arm._q(q))[0]
     F = np.empty(3)
     cond = least_squares_force_into(J[:3], as_float(r), F)
     return F, float(cond)
@@ -165,7 +165,7 @@ def identify_force_truncated(
     the part of F those joints see; 0: none, F̂ = 0). cond = σ_max/σ_min of J_c
     (``inf`` for rank < 3 of J_c itself).
     """
-    J = point_jacobian(arm, link, point).at(arm._q(q))[:3]
+    J = point_jacobian(arm, link, point).rows(arm._q(q))[0, :3]
     U, sig, Vt = np.linalg.svd(J.T, full_matrices=False)  # J^T = U diag(sig) Vt
     s_max = float(sig.max()) if sig.size else 0.0
     full = sig.size == 3 and sig.min() > RANK_TOL * max(s_max, 1e-300)  # n < 3: rank < 3
@@ -842,13 +842,11 @@ class CollisionDetector:
 
     def _identify_rows(self, q_rows, r_rows) -> tuple[np.ndarray, np.ndarray]:
         """(F̂ (m, 3) [N], cond (m,)) at m samples: what :meth:`update` computes one at a
-        time (:func:`identify_force`), with one Pinocchio call a sample and one compiled
-        pass for the m least-squares problems."""
+        time (:func:`identify_force`), with one compiled pass for the m Jacobians and
+        one for the m least-squares problems."""
         jac = point_jacobian(self.arm, self.contact_link, self.contact_point)
-        m, n = q_rows.shape
-        J = np.empty((m, 6, n))
-        for j in range(m):
-            jac.at(q_rows[j], J[j])
+        m = q_rows.shape[0]
+        J = jac.rows(q_rows)
         F, cond = np.empty((m, 3)), np.empty(m)
         identify_rows_into(J, np.ascontiguousarray(r_rows, dtype=float), F, cond)
         return F, cond

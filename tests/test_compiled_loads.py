@@ -11,6 +11,7 @@ force against numpy's LAPACK solver, τ_ext against Jᵀ F and the ramp's closed
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import fjr_pin as fp
@@ -123,11 +124,18 @@ def test_compiled_loads_with_the_other_compiled_integrators(panda, integrator):
     _assert_equal(fast_r, slow)
 
 
-def test_compiled_loads_without_the_coriolis_jacobians(panda, monkeypatch):
-    """Were a Pinocchio build's Coriolis pass to leave other Jacobians in data.J, the run
-    computes its own (computeJointJacobians) and still equals the Python loop."""
-    monkeypatch.setattr(fast, "_terms_leave_jacobians", lambda arm, q, v: False)
+def test_loads_make_no_pinocchio_call(panda, monkeypatch):
+    """The point loads' Jacobians come from the kinetics' placements (in the loads
+    kernel, and in PointJacobian for the Python loop): with Pinocchio's Jacobian and
+    placement calls made to fail, both loops still run, and agree bit for bit."""
+
+    def refuse(*args):
+        raise AssertionError("a Pinocchio Jacobian call during the run")
+
     loads = LOAD_CASES["mixed-overlapping"]
+    _run(panda, True, loads), _run(panda, False, loads)  # compile / load first
+    for name in ("computeJointJacobians", "forwardKinematics", "framesForwardKinematics"):
+        monkeypatch.setattr(pin, name, refuse)
     _assert_equal(_run(panda, True, loads), _run(panda, False, loads))
 
 

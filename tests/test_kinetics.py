@@ -250,6 +250,31 @@ def test_gravity_rows_is_the_recursions_g_and_pinocchios(label, build):
         assert _rel(G[k], expected, scale) < 1e-12
 
 
+@pytest.mark.parametrize("label, build", _arms(), ids=[a[0] for a in _arms()])
+def test_point_jacobian_rows_are_pinocchios_frame_jacobian(label, build):
+    """The point Jacobian from the kinetics' placements (what the collision detector
+    identifies F̂ with) equals Pinocchio's frame Jacobian shifted to the point
+    (``RobotArm.point_jacobian``: computeJointJacobians + getFrameJacobian,
+    LOCAL_WORLD_ALIGNED) to round-off, for a point off every link of every arm, a tree
+    and every joint type, 200 random states each; columns of joints that do not move
+    the link are zero."""
+    from fjr_pin.physics.loads import PointJacobian
+
+    arm = build()
+    rng = np.random.default_rng(11)
+    point = (0.07, -0.04, 0.12)
+    Q = np.array([arm.random_configuration(rng) for _ in range(200)])
+    for link in arm.link_names:
+        jac = PointJacobian(arm, link, point)
+        J = jac.rows(Q)
+        assert J.shape == (200, 6, arm.nv)
+        assert np.all(J[:, :, jac.support == 0.0] == 0.0)
+        for k in range(200):
+            want = arm.point_jacobian(Q[k], link, point, angular=True)
+            scale = max(np.abs(want).max(), 1.0)
+            np.testing.assert_allclose(J[k], want, rtol=0, atol=1e-13 * scale, err_msg=link)
+
+
 @pytest.mark.parametrize(
     "label, build", _arms()[2:3] + _arms()[-2:], ids=["panda", "tree", "mixed"]
 )

@@ -73,6 +73,7 @@ from fjr_pin.model.kinetics import (
     coriolis_gravity_into,
     coriolis_matrix_after,
     coriolis_matrix_work_size,
+    jacobian_sources_into,
     kinetics_work_size,
     mass_matrix_after,
 )
@@ -1060,7 +1061,7 @@ class CompiledRun:
         _BUFFERS[p] += (self.noise,)
         # no Pinocchio pass of the loop leaves data.J: the loads compute their own
         tau_ext = self.V[V_TAU_EXT]
-        self.loads = CompiledLoads(loads, arm, dt, self.n_steps, tau_ext, x, terms_jacobians=False)
+        self.loads = CompiledLoads(loads, arm, dt, self.n_steps, tau_ext, x)
         try:
             return self._loop(p, P, x, arm, bar)
         finally:
@@ -1073,7 +1074,7 @@ class CompiledRun:
         if sensed:
             step_sense(0, p)
         pre, need = self.loads.driver(lambda where: self._check_addresses(data, P, where))
-        loads, l = step_loads, self.loads.l  # τ_ext after the terms (it reads data.J)
+        loads, l = step_loads, self.loads.l  # τ_ext at the true q, before the step
         kernel = self._drift_kernel(arm) if self.symplectic else self.kernel
         status = 0
         for k in range(self.n_steps + 1):
@@ -1229,35 +1230,38 @@ def _entry_point(kernel):
 
 # --------------------------------------------------------------------------- loads
 # τ_ext of the built-in loads (fjr_pin.physics.loads) in the compiled loop: on the steps where
-# a load is in its window (and the step after), the driver calls step_loads after the
-# step's Pinocchio calls; it sums τ_ext = Σ Jᵀ [F; moment] (PointForce) + τ
-# (JointTorque) in the loads' order, with the point Jacobian built from the joint
-# Jacobians and placements the Coriolis pass left in arm.data at the true state (no
-# Pinocchio call of its own, see CompiledLoads), by the kernels the loads' own methods
-# call (fjr_pin.physics.loads: window_scale, point_jacobian_into, wrench_torque_into), so both
-# loops give the same bits. A load with a Python callable (a force of t, a torque of
-# t, a user's own load type or a subclass) is evaluated in Python on its steps, before
-# the Pinocchio calls as the Python loop does, and its value read from the buffer.
+# a load is in its window (and the step after), the driver calls step_loads before the
+# step kernel; it sums τ_ext = Σ Jᵀ [F; moment] (PointForce) + τ (JointTorque) in the
+# loads' order, with the point Jacobian from the kinetics' placements at the true q (no
+# Pinocchio call: fjr_pin.model.kinetics.jacobian_sources_into on the run's kinetics
+# table), by the kernels the loads' own methods call (PointJacobian.at; window_scale,
+# point_jacobian_into, wrench_torque_into), so both loops give the same bits. A load
+# with a Python callable (a force of t, a torque of t, a user's own load type or a
+# subclass) is evaluated in Python on its steps, before the step as the Python loop
+# does, and its value read from the buffer.
 #: Load kinds: a constant PointForce; a PointForce whose wrench Python evaluates; a
 #: constant JointTorque; any other load, its joint_torque evaluated in Python; a
 #: BodyContact (its body state and per-step trace live in LF, taken back at the end).
 LOAD_POINT, LOAD_POINT_WRENCH, LOAD_JOINT, LOAD_TORQUE, LOAD_CONTACT = range(5)
-#: The loads table L (int64): header, then LOAD_STRIDE entries per load (kind, offset
-#: of its parameters in LF, addresses of R and p of its joint's placement oMi).
-L_COUNT, L_LF, L_NLF, L_J, L_JP, L_W, L_TAU, L_HEAD = range(8)
-LOAD_STRIDE = 4
+#: The loads table L (int64): header (L_KW: the address of the kinetics scratch of the
+#: loads' Jacobians), then LOAD_STRIDE entries per load (kind, offset of its parameters
+#: in LF, addresses of the R and p buffers of its joint's placement, the joint's row
+#: in the kinetics table or −1).
+L_COUNT, L_LF, L_NLF, L_J, L_JP, L_W, L_TAU, L_KW, L_NKW, L_HEAD = range(10)
+LOAD_STRIDE = 5
 
-#: Loads table address -> (L, LF, J, [(R, p) per load]); read only with NUMBA_DISABLE_JIT=1.
+#: Loads table address -> (L, LF, J, KW, [(R, p) per load]); read only with NUMBA_DISABLE_JIT=1.
 _LOAD_BUFFERS: dict[int, tuple] = {}
 
 
 @njit(cache=True)
 def load_buffers(l, n):
-    """(L, LF, J): the loads table, the loads' float buffer, the joint Jacobians (6, n)."""
+    """(L, LF, J, KW): the loads table, the loads' float buffer, the joint Jacobians
+    (6, n) and the kinetics scratch they are computed in."""
     head = carray(i64_pointer(l), (L_HEAD,))
     L = carray(i64_pointer(l), (L_HEAD + LOAD_STRIDE * head[L_COUNT],))
     LF = carray(f64_pointer(L[L_LF]), (L[L_NLF],))
-    return L, LF, farray(f64_pointer(L[L_J]), (6, n))
+    return L, LF, farray(f64_pointer(L[L_J]), (6, n)), carray(f64_pointer(L[L_KW]), (L[L_NKW],))
 
 
 @njit(cache=True)
@@ -1270,12 +1274,12 @@ def load_placement(L, j):
 if numba_config.DISABLE_JIT:
 
     def load_buffers(l, n):  # noqa: F811 - the interpreted stand-in of the kernel above
-        """(L, LF, J) of the loads table l (interpreted kernels)."""
-        return _LOAD_BUFFERS[l][:3]
+        """(L, LF, J, KW) of the loads table l (interpreted kernels)."""
+        return _LOAD_BUFFERS[l][:4]
 
     def load_placement(L, j):  # noqa: F811
         """(R, p) of load j (interpreted kernels)."""
-        return _LOAD_BUFFERS[int(L.ctypes.data)][3][j]
+        return _LOAD_BUFFERS[int(L.ctypes.data)][4][j]
 
 
 @njit(cache=True)
@@ -1284,7 +1288,9 @@ def step_loads(k, p, l):
     of their windows), as :func:`fjr_pin.loop.step.external_torque` sums them."""
     M, C, g, F, I, R = step_buffers(p)
     n = I[I_N]
-    L, LF, J = load_buffers(l, n)
+    L, LF, J, KW = load_buffers(l, n)
+    T = F[I[I_KIN] : I[I_KIN] + KIN_STRIDE * n].reshape((n, KIN_STRIDE))
+    q = F[I[I_X] : I[I_X] + n]  # q leads both plants' states
     t = k * F[0]
     tau_ext = vec(F, I, V_TAU_EXT)
     Jp = LF[L[L_JP] : L[L_JP] + 6 * n].reshape((6, n))
@@ -1308,6 +1314,7 @@ def step_loads(k, p, l):
             for i in range(6):
                 if w[i] != 0.0:
                     Rj, pj = load_placement(L, j)
+                    jacobian_sources_into(T, q, KW, L[L_HEAD + LOAD_STRIDE * j + 4], J, Rj, pj)
                     point_jacobian_into(J, Rj, pj, LF[a : a + 3], LF[a + 3 : a + 3 + n], Jp)
                     break
             wrench_torque_into(Jp, w, tau)
@@ -1327,6 +1334,7 @@ def step_loads(k, p, l):
             x = F[I[I_X] : I[I_X] + n * 2]  # q, q̇ lead both plants' states
             a_v = rigid_state_layout(n)[1]
             Rj, pj = load_placement(L, j)
+            jacobian_sources_into(T, q, KW, L[L_HEAD + LOAD_STRIDE * j + 4], J, Rj, pj)
             body_contact_into(J, Rj, pj, point, support, x[a_v : a_v + n], par, st, F[0],
                               Jp, w, tau, row)  # fmt: skip
             add_into(tau_ext, tau)
@@ -1338,14 +1346,11 @@ def step_loads(k, p, l):
 class CompiledLoads:
     """The loads of one compiled run: their buffers, and the per-step driver.
 
-    With ``terms_jacobians``, the point loads read the joint Jacobians and placements
-    (``data.J``, ``data.oMi``) that ``computeCoriolisMatrix`` leaves in ``arm.data`` at
-    the true state, so they need no Pinocchio call of their own; checked at the start
-    of the run against ``computeJointJacobians`` (what the loads' own methods use, bit
-    for bit), and if a Pinocchio build differed, the run computes them itself on a Data
-    of its own. The compiled loop no longer calls ``computeCoriolisMatrix`` (its C is
-    the kernel's, issue 24) and passes False: the loads compute their Jacobians on a
-    Data of their own, on the steps they act.
+    The point loads compute their joint Jacobians and placements inside the loads
+    kernel on the steps they act (:func:`fjr_pin.model.kinetics.jacobian_sources_into`
+    at the true q, into buffers of this object), as their own
+    :meth:`~fjr_pin.physics.loads.PointJacobian.at` does: no Pinocchio call, nothing
+    read from ``arm.data``.
 
     Parameters
     ----------
@@ -1360,23 +1365,14 @@ class CompiledLoads:
         The kernel's τ_ext vector (zeroed here when there are no loads).
     x : ndarray
         The run's true state (q, q̇ lead it) [rad, rad/s].
-    terms_jacobians : bool
-        Whether the loop calls ``computeCoriolisMatrix`` at the true state every step
-        (none does since issue 24: the compiled loop passes False); if not, the point
-        loads compute their joint Jacobians themselves on the steps they act.
     """
 
-    def __init__(self, loads, arm, dt, n_steps, tau_ext, x, terms_jacobians=True):
+    def __init__(self, loads, arm, dt, n_steps, tau_ext, x):
         self.loads, self.arm, self.dt, self.n_steps = tuple(loads), arm, dt, n_steps
         n = arm.nv
-        a_q, a_v, _ = rigid_state_layout(n)  # q, q̇ lead both plants' states
+        a_q, _, _ = rigid_state_layout(n)  # q, q̇ lead both plants' states
         self.q = x[a_q : a_q + n]
         tau_ext[:] = 0.0
-        self.own_jacobians = False
-        if any(type(load) in (PointForce, BodyContact) for load in self.loads):
-            v = x[a_v : a_v + n]
-            self.own_jacobians = not terms_jacobians or not _terms_leave_jacobians(arm, self.q, v)
-        self.data = arm.model.createData() if self.own_jacobians else arm.data
         parts, self.python, self.joints = [], [], []
         size = 0
         for load in self.loads:
@@ -1392,60 +1388,56 @@ class CompiledLoads:
         L[L_COUNT], L[L_NLF] = len(self.loads), LF.size
         L[L_JP], L[L_W], L[L_TAU] = size, size + 6 * n, size + 6 * n + 6
         L[L_LF] = _address(LF, "loads buffer", np.float64, LF.shape, "C")
-        J = self.data.J.reshape(6, n, order="F")  # Pinocchio drops the axis when nv = 1
-        L[L_J] = _address(J, "data.J (loads)", np.float64, (6, n), "F")
+        # the joint Jacobians (Pinocchio's column-major order, as PointJacobian's) and
+        # their kinetics scratch
+        self.J, self.KW = np.zeros((6, n), order="F"), np.zeros(kinetics_work_size(n))
+        L[L_J] = _address(self.J, "J (loads)", np.float64, (6, n), "F")
+        L[L_KW], L[L_NKW] = (
+            _address(self.KW, "loads scratch", np.float64, self.KW.shape, "C"),
+            self.KW.size,
+        )
         sources = [self._fill(j, part) for j, part in enumerate(parts)]
         self.l = int(L.ctypes.data)
-        _LOAD_BUFFERS[self.l] = (L, LF, J, sources)
-        self.need, self.jacobian = self._schedule(n_steps)
+        _LOAD_BUFFERS[self.l] = (L, LF, self.J, self.KW, sources)
+        self.need = self._schedule(n_steps)
 
     def _fill(self, j, part):
-        """Load j's entries of L and LF; its (R, p) views (None without a link)."""
+        """Load j's entries of L and LF; its (R, p) buffers (None without a link)."""
         kind, a, par, joint = part
         b = L_HEAD + LOAD_STRIDE * j
         self.L[b], self.L[b + 1] = kind, a
         self.LF[a : a + par.size] = par
+        self.L[b + 4] = -1 if joint is None else joint - 1  # the kinetics' row of the joint
         if joint is None:
             return None
-        oMi = self.data.oMi[joint]
-        R, p = oMi.rotation, oMi.translation
-        self.L[b + 2] = _address(R, "oMi.rotation (loads)", np.float64, (3, 3), "F")
-        self.L[b + 3] = _address(p, "oMi.translation (loads)", np.float64, (3,), "C")
+        R, p = np.zeros((3, 3), order="F"), np.zeros(3)
+        self.L[b + 2] = _address(R, "R (loads)", np.float64, (3, 3), "F")
+        self.L[b + 3] = _address(p, "p (loads)", np.float64, (3,), "C")
         return R, p
 
     def _schedule(self, n_steps):
-        """(per step: call step_loads?, per step: a point load in its window?)."""
+        """Per step: call step_loads? (in a load's window, or the step after one)."""
         t = np.arange(n_steps + 1) * self.dt  # the same doubles as k * dt
         active = np.zeros(t.size, dtype=bool)
-        point = np.zeros(t.size, dtype=bool)
         for load in self.loads:
             t0, t1 = _window(load)
-            inside = (t >= t0) & (t < t1)
-            active |= inside
-            if type(load) in (PointForce, BodyContact):
-                point |= inside
+            active |= (t >= t0) & (t < t1)
         need = active.copy()
         need[1:] |= active[:-1]  # the step after a window: τ_ext back to zero
-        return need.tolist(), point.tolist()
+        return need.tolist()
 
     def driver(self, check):
-        """(pre, need): ``pre(k)`` (None if nothing to do) runs before step k's Pinocchio
-        calls — the Python loads, which may call Pinocchio themselves, and the joint
-        Jacobians when the run computes its own — and ``need[k]`` says whether
+        """(pre, need): ``pre(k)`` (None if nothing to do) runs the Python loads, which
+        may call Pinocchio themselves, before step k, and ``need[k]`` says whether
         :func:`step_loads` runs after them (None without loads). ``check(where)`` is
         called after a Python load ran."""
         if not self.loads:
             return None, None
-        model, data, q, arm, dt = self.arm.model, self.data, self.q, self.arm, self.dt
-        need, jacobian, python, LF = self.need, self.jacobian, self.python, self.LF
-        joint_jacobians = pin.computeJointJacobians
-        own = self.own_jacobians
+        arm, q, dt, need, python, LF = self.arm, self.q, self.dt, self.need, self.python, self.LF
 
         def pre(k):
             if not need[k]:
                 return
-            if own and jacobian[k]:
-                joint_jacobians(model, data, q)
             t = k * dt
             for load, kind, (a, b), t0, t1 in python:
                 if not (t0 <= t < t1):
@@ -1454,31 +1446,10 @@ class CompiledLoads:
                     LF[a:b] = load.wrench(t)
                 else:
                     LF[a:b] = load.joint_torque(arm, q, t)
-            if python:  # user code ran: the kernel must not read a buffer it replaced
-                where = f"a load's joint_torque (t = {t:.4f} s)"
-                check(where)
-                self.check_sources(where)
+            # user code ran: the kernel must not read a buffer it replaced
+            check(f"a load's joint_torque (t = {t:.4f} s)")
 
-        return (pre if python or own else None), need
-
-    def check_sources(self, where: str) -> None:
-        """Refuse to go on if data.J or a placement the kernel reads moved."""
-        n, L = self.arm.nv, self.L
-        now = [int(self.data.J.ctypes.data)]
-        want = [int(L[L_J])]
-        for j, joint in enumerate(self.joints):
-            b = L_HEAD + LOAD_STRIDE * j
-            if joint is not None:
-                oMi = self.data.oMi[joint]
-                now += [int(oMi.rotation.ctypes.data), int(oMi.translation.ctypes.data)]
-                want += [int(L[b + 2]), int(L[b + 3])]
-        if now != want or self.data.J.size != 6 * n:
-            raise RuntimeError(
-                f"compiled loop: the joint Jacobians or placements of the loads' Data were "
-                f"reallocated during the run (by {where}), so the loads' kernel would read "
-                "freed memory. A load must not assign arm.data.J/oMi; simulate(..., "
-                "compiled=False) runs such code."
-            )
+        return (pre if python else None), need
 
     def close(self) -> None:
         """Hand the body contacts their state and trace; forget the buffers' addresses
@@ -1490,23 +1461,6 @@ class CompiledLoads:
                 rows = self.LF[b + 2 : b + 2 + (self.n_steps + 1) * CONTACT_OUT]
                 load.compiled_sync(self.LF[b : b + 2], rows.reshape(-1, CONTACT_OUT))
         _LOAD_BUFFERS.pop(self.l, None)
-
-
-def _terms_leave_jacobians(arm, q, v) -> bool:
-    """True when crba + computeCoriolisMatrix + computeGeneralizedGravity at (q, q̇)
-    leave in ``arm.data`` the joint Jacobians and placements ``computeJointJacobians``
-    gives, bit for bit (Pinocchio's Coriolis pass computes both)."""
-    model, data = arm.model, arm.data
-    pin.crba(model, data, q)
-    pin.computeCoriolisMatrix(model, data, q, v)
-    pin.computeGeneralizedGravity(model, data, q)
-    ref = model.createData()
-    pin.computeJointJacobians(model, ref, q)
-    same = np.array_equal(np.asarray(data.J), np.asarray(ref.J))
-    return same and all(
-        np.array_equal(data.oMi[j].homogeneous, ref.oMi[j].homogeneous)
-        for j in range(model.njoints)
-    )
 
 
 def _window(load) -> tuple[float, float]:

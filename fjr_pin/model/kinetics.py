@@ -55,6 +55,9 @@ __all__ = [
     "gravity_rows_into",
     "kinetics_work_size",
     "mass_matrix_after",
+    "jacobian_sources_into",
+    "point_jacobian_into",
+    "point_jacobian_rows_into",
     "terms_rows_into",
 ]
 
@@ -425,6 +428,66 @@ def gravity_rows_into(T, g0, Q, W, G):
             G[r, i] = _gravity_of(W, b, gx, gy, gz)
             if par >= 0:
                 _add_mass_to_parent(W, b, _W_STRIDE * par)
+
+
+@njit(cache=True)
+def jacobian_sources_into(T, q, W, joint, J, R, p):
+    """The joint Jacobians and one placement at q from the kinetics' placements: column
+    c <= ``joint`` of J (6, n) = S_c, the motion subspace of joint c in world axes about
+    the world origin (Pinocchio's ``data.J`` after ``computeJointJacobians``); R (3, 3)
+    and p (3,): the rotation and origin of joint ``joint`` (a row of T, −1 for the
+    world; Pinocchio's ``data.oMi``). Joints 0..joint only; columns past ``joint`` are left as they are.
+    W: ``kinetics_work_size(n)`` floats of scratch. Pinocchio's to round-off (tests:
+    1e-13), without a Pinocchio call.
+    """
+    for i in range(joint + 1):  # parents before children
+        b, par = _W_STRIDE * i, int(T[i, _K_PARENT])
+        _placement_into(T, i, q[i], W, b, _W_STRIDE * par if par >= 0 else -1)
+        _subspace_into(T, i, W, b)
+        for r in range(6):
+            J[r, i] = W[b + _W_S + r]
+    bj = _W_STRIDE * joint
+    for r in range(3):
+        p[r] = W[bj + _W_P + r] if joint >= 0 else 0.0  # joint −1: the world itself
+        for c in range(3):
+            R[r, c] = W[bj + _W_R + 3 * r + c] if joint >= 0 else (1.0 if r == c else 0.0)
+
+
+@njit(cache=True)
+def point_jacobian_into(J, R, p, point, support, out):
+    """The 6×nv world-aligned Jacobian of a point fixed on a joint's body, in place.
+
+    ``J``: the 6×nv joint Jacobians in world axes about the world origin
+    (:func:`jacobian_sources_into`, or Pinocchio's ``data.J`` after
+    ``computeJointJacobians``); ``R``, ``p``: that joint's placement (rotation,
+    translation [m]); ``point``: the point in the joint frame [m]; ``support``: 1.0 for
+    the velocity columns of the joints that move the body, else 0.0. Rows 0-2: the
+    point's linear velocity, v_O + ω × p_world; rows 3-5: ω.
+    """
+    n = J.shape[1]
+    pw = np.empty(3)
+    for i in range(3):
+        pw[i] = R[i, 0] * point[0] + R[i, 1] * point[1] + R[i, 2] * point[2] + p[i]
+    for c in range(n):
+        if support[c] == 0.0:
+            for i in range(6):
+                out[i, c] = 0.0
+            continue
+        wx, wy, wz = J[3, c], J[4, c], J[5, c]
+        out[0, c] = J[0, c] + (wy * pw[2] - wz * pw[1])
+        out[1, c] = J[1, c] + (wz * pw[0] - wx * pw[2])
+        out[2, c] = J[2, c] + (wx * pw[1] - wy * pw[0])
+        out[3, c], out[4, c], out[5, c] = wx, wy, wz
+
+
+@njit(cache=True)
+def point_jacobian_rows_into(T, Q, W, joint, point, support, J, R, p, out):
+    """:func:`jacobian_sources_into` then :func:`point_jacobian_into` at every row k of
+    Q (N, n), into out[k] (N, 6, n): the point Jacobian row after row, the bits of one
+    row at a time. J (6, n), R (3, 3), p (3,): scratch."""
+    for k in range(Q.shape[0]):
+        jacobian_sources_into(T, Q[k], W, joint, J, R, p)
+        point_jacobian_into(J, R, p, point, support, out[k])
 
 
 @njit(cache=True, inline="always")

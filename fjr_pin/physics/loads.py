@@ -19,6 +19,12 @@ from numba import njit
 
 from fjr_pin.errors import DivergenceError, ParameterError
 from fjr_pin.model.arm import RobotArm
+from fjr_pin.model.kinetics import (  # noqa: F401 - point_jacobian_into: the loads' API too
+    jacobian_sources_into,
+    kinetics_work_size,
+    point_jacobian_into,
+    point_jacobian_rows_into,
+)
 
 # --------------------------------------------------------------------------- loads (5.)
 # The compiled loop's loads kernel (fjr_pin.loop.fast) and the loads' own Python methods
@@ -37,32 +43,6 @@ def window_scale(t, t_start, t_end, ramp):
     down = (t_end - t) / ramp
     s = min(1.0, up, down)
     return 0.5 - 0.5 * math.cos(math.pi * s)
-
-
-@njit(cache=True)
-def point_jacobian_into(J, R, p, point, support, out):
-    """The 6×nv world-aligned Jacobian of a point fixed on a joint's body, in place.
-
-    ``J``: the 6×nv joint Jacobians in world axes about the world origin (Pinocchio's
-    ``data.J`` after ``computeJointJacobians``); ``R``, ``p``: that joint's placement
-    oMi (rotation, translation [m]); ``point``: the point in the joint frame [m];
-    ``support``: 1.0 for the velocity columns of the joints that move the body, else
-    0.0. Rows 0-2: the point's linear velocity, v_O + ω × p_world; rows 3-5: ω.
-    """
-    n = J.shape[1]
-    pw = np.empty(3)
-    for i in range(3):
-        pw[i] = R[i, 0] * point[0] + R[i, 1] * point[1] + R[i, 2] * point[2] + p[i]
-    for c in range(n):
-        if support[c] == 0.0:
-            for i in range(6):
-                out[i, c] = 0.0
-            continue
-        wx, wy, wz = J[3, c], J[4, c], J[5, c]
-        out[0, c] = J[0, c] + (wy * pw[2] - wz * pw[1])
-        out[1, c] = J[1, c] + (wz * pw[0] - wx * pw[2])
-        out[2, c] = J[2, c] + (wx * pw[1] - wy * pw[0])
-        out[3, c], out[4, c], out[5, c] = wx, wy, wz
 
 
 @njit(cache=True)
@@ -318,10 +298,13 @@ def _as_float(a) -> np.ndarray:
 class PointJacobian:
     """The world-aligned Jacobian of a point fixed on a link, at any q, in place.
 
-    One ``computeJointJacobians`` on a Data of its own (the arm's ``data`` is left
-    alone), then :func:`fjr_pin.physics.loads.point_jacobian_into`. The same numbers as
-    :meth:`RobotArm.point_jacobian` up to rounding; both loops of
-    :func:`fjr_pin.simulate` and the collision detector use this one.
+    The joint Jacobians and the link joint's placement from the placements of the
+    arm's kinetics (:func:`fjr_pin.model.kinetics.jacobian_sources_into`, into buffers
+    of this object: the arm's ``data`` is left alone), then
+    :func:`fjr_pin.physics.loads.point_jacobian_into`. Pinocchio's frame Jacobian
+    (:meth:`RobotArm.point_jacobian`) to round-off (tests/test_kinetics.py); both loops
+    of :func:`fjr_pin.simulate` (the compiled loads kernel runs the same two kernels)
+    and the collision detector use this one, so they agree bit for bit.
 
     Parameters
     ----------
@@ -336,7 +319,8 @@ class PointJacobian:
         model = arm.model
         fid = arm.link_frame_id(link)
         frame = model.frames[fid]
-        self.model, self.data, self.nv = model, model.createData(), arm.nv
+        self.model, self.nv = model, arm.nv
+        self.kinetics = arm.kinetics
         self.joint = int(frame.parentJoint)
         #: The point in the frame of the joint that moves the link [m].
         self.point = _as_float(frame.placement.act(_as_float(point)))
@@ -348,21 +332,21 @@ class PointJacobian:
         #: 1.0 for the velocity columns of the joints that move the link.
         self.support = support
         self.out = np.zeros((6, arm.nv))
-        pin.computeJointJacobians(model, self.data, pin.neutral(model))
-        d = self.data
-        oMi = d.oMi[self.joint]
-        # views of this Data's buffers, which computeJointJacobians rewrites in place
-        # (Pinocchio drops the column axis of J when nv = 1)
-        self._sources = (d.J.reshape(6, self.nv, order="F"), oMi.rotation, oMi.translation)
+        self._work = np.zeros(kinetics_work_size(arm.nv))  # not the kinetics' own scratch
+        # (J (6, nv), R, p): the order of Pinocchio's data.J and oMi (column-major)
+        self._sources = (np.zeros((6, arm.nv), order="F"), np.zeros((3, 3), order="F"), np.zeros(3))
+        self.compute(pin.neutral(model))
 
     def sources(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(data.J (6, nv), R, p of the joint's placement oMi): views of this Data's
-        buffers, which :meth:`compute` rewrites in place."""
+        """(J (6, nv) joint Jacobians, R, p of the link joint's placement): buffers of
+        this object, which :meth:`compute` rewrites in place."""
         return self._sources
 
     def compute(self, q) -> None:
-        """The joint Jacobians and placements at q [rad] into this Data (no copy)."""
-        pin.computeJointJacobians(self.model, self.data, q)
+        """The joint Jacobians and the placement at q [rad] into :meth:`sources`."""
+        J, R, p = self._sources
+        q = np.ascontiguousarray(q, dtype=float).reshape(self.nv)
+        jacobian_sources_into(self.kinetics.table, q, self._work, self.joint - 1, J, R, p)
 
     def at(self, q, out: np.ndarray | None = None) -> np.ndarray:
         """The 6×nv Jacobian of the point at q [rad] (rows: linear, then angular);
@@ -371,6 +355,19 @@ class PointJacobian:
         out = self.out if out is None else out
         J, R, p = self.sources()
         point_jacobian_into(J, R, p, self.point, self.support, out)
+        return out
+
+    def rows(self, q_rows) -> np.ndarray:
+        """The Jacobian at every row of q_rows (N, nv) [rad] as a new (N, 6, nv) array,
+        in one compiled loop (:func:`fjr_pin.model.kinetics.point_jacobian_rows_into`):
+        :meth:`at` row after row, bit for bit. The collision detector's F̂ uses it."""
+        q = np.require(q_rows, dtype=float, requirements=("C", "W")).reshape(-1, self.nv)
+        out = np.empty((q.shape[0], 6, self.nv))
+        J, R, p = self._sources
+        point_jacobian_rows_into(
+            self.kinetics.table, q, self._work, self.joint - 1, self.point, self.support,
+            J, R, p, out,
+        )  # fmt: skip
         return out
 
 
