@@ -99,7 +99,9 @@ def one_run() -> dict[str, float]:
 
 def kernel_split() -> dict[str, float]:
     """[µs per step] of the step kernel's and the loads kernel's calls in one contact
-    run (their compiled entry points wrapped; the wrapper's own cost subtracted)."""
+    run (their compiled entry points wrapped; the wrapper's own cost subtracted), with
+    the steps driven from Python (``fast.COMPILED_DRIVER = False``) so that each call is
+    seen; ``loop`` in :func:`one_run` is the compiled driver's."""
     from sims import collision
 
     spent = {}
@@ -131,10 +133,14 @@ def kernel_split() -> dict[str, float]:
         _ = CLOCK() - t1
     overhead = (CLOCK() - t0) / n_iter
     fast._entry_point = entry_point
+    driver = getattr(fast, "COMPILED_DRIVER", None)
+    fast.COMPILED_DRIVER = False  # the Python driver: the kernels' calls are visible
     try:
         out = collision.run()
     finally:
         fast._entry_point = real
+        if driver is not None:
+            fast.COMPILED_DRIVER = driver
     steps = len(out.results["contact"].t) - 1
     return {k: (v[0] - v[1] * overhead) / steps * 1e6 for k, v in spent.items()}
 

@@ -6,6 +6,10 @@ import os
 import time
 
 import numpy as np
+from numba import njit
+
+import fjr_pin as _fp
+from fjr_pin.loop.protocols import CompiledSpec as _CompiledSpec
 
 
 def process_gone(pid: int, timeout: float) -> bool:
@@ -48,3 +52,28 @@ class Zero:
 
     def command(self, step):
         return np.zeros(step.meas.q.shape[0])
+
+
+# A compiled controller whose kernel raises at one step (the compiled loops must raise it
+# as the Python loop does: tests/test_compiled_loop.py).
+RAISE_AT_STEP = 5
+
+
+@njit(cache=True)
+def raising_pd_kernel(k, dt, M, C, g, q, dq, theta, dtheta, tau_j, ref, par, st, tau_c):
+    """A joint PD (τ = −10 q − q̇) that raises ValueError at step RAISE_AT_STEP."""
+    if k == RAISE_AT_STEP:
+        raise ValueError("raising_pd_kernel: step 5")
+    for i in range(tau_c.shape[0]):
+        tau_c[i] = -10.0 * q[i] - dq[i]
+
+
+class RaisingPD(_fp.JointPDGravity):
+    """JointPDGravity's Python law, and in the compiled loop a kernel that raises."""
+
+    def compiled_spec(self, plant, dt, n_steps):
+        n = self._kp.shape[0]
+        return _CompiledSpec(
+            raising_pd_kernel, np.zeros(1), np.zeros(n), ("tau_c",), np.zeros((1, 3 * n)),
+            coriolis="vectors",
+        )  # fmt: skip

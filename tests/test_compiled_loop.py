@@ -224,3 +224,26 @@ def test_compiled_ric_matches_the_python_loop_bit_for_bit(panda, kw):
     fast, slow = run(True), run(False)
     assert fast.meta["compiled"] is True
     _assert_equal(fast, slow)
+
+
+@pytest.mark.parametrize("driver", ["compiled", "python"])
+def test_an_exception_in_a_kernel_is_raised_as_in_the_python_loop(planar_2r, monkeypatch, driver):
+    """A component kernel that raises (here at step 5) stops the run with its exception,
+    whether the steps run in the compiled driver (which calls the step kernel through
+    its C wrapper, where numba cannot propagate it) or in the Python one, and a run
+    after it works."""
+    from helpers import RaisingPD
+
+    from fjr_pin.loop import fast
+
+    monkeypatch.setattr(fast, "COMPILED_DRIVER", driver == "compiled")
+    calls, real = [], fast.drive_steps
+    monkeypatch.setattr(fast, "drive_steps", lambda *a: calls.append(a[2:4]) or real(*a))
+    plant = fp.RigidPlant(planar_2r)
+    with pytest.raises(ValueError, match="raising_pd_kernel: step 5"):
+        fp.simulate(plant, RaisingPD(10.0, 1.0, [0.1, 0.2]), 0.02, 1e-3, compiled=True)
+    assert calls == ([(0, 21)] if driver == "compiled" else [])
+    ctl = fp.JointPDGravity(10.0, 1.0, [0.1, 0.2])
+    fast_r = fp.simulate(plant, ctl, 0.02, 1e-3, compiled=True)
+    slow = fp.simulate(plant, ctl, 0.02, 1e-3, compiled=False)
+    assert fast_r.meta["compiled"] and np.array_equal(fast_r.q, slow.q)

@@ -37,6 +37,7 @@ import importlib.util
 import math
 import os
 import sys
+import threading
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -636,6 +637,7 @@ def step(k, p):
     cpar, cst = ctl_slices(F, I)
     _ctl(k, dt, Mm, {ctl_c}, gm, q, dq, th, w, tj, step_ref(k, F, I), cpar, cst, vec(F, I, V_TAU_C))
     return {tail}
+
 '''
 
 _OBS_CALL = """    par, st, out = obs_slices(k, F, I, R, {j})
@@ -643,6 +645,10 @@ _OBS_CALL = """    par, st, out = obs_slices(k, F, I, R, {j})
     add_comp(k, F, I, R, {j})"""
 
 _KERNEL_CACHE: dict[str, object] = {}
+#: Whether a run without Python loads and without the symplectic drift runs its steps in
+#: the compiled loop :func:`drive_steps` (True) or calls the step kernel from a Python
+#: loop (the benchmarks time the kernel alone that way). The same kernels, the same bits.
+COMPILED_DRIVER = True
 _COMPILE_SECONDS: dict[str, float] = {}
 
 
@@ -695,6 +701,7 @@ def _compile_step(kernel, tag: str, variant: KernelVariant) -> None:
     if variant.symplectic:
         todo += [(step_drift, (i64,)), (step_finish_sensed, (i64, i64))]
         todo += [(step_hold, (i64, i64))] if not variant.flexible else []
+
     t0 = time.perf_counter()
     with slow_notice(COMPILING_NOTICE), _opt_level(STEP_OPT_LEVEL):
         for dispatcher, sig in todo:
@@ -1074,6 +1081,10 @@ class CompiledRun:
         if sensed:
             step_sense(0, p)
         pre, need = self.loads.driver(lambda where: self._check_addresses(data, P, where))
+        if COMPILED_DRIVER and pre is None and not self.symplectic and not numba_config.DISABLE_JIT:
+            status, k = self._drive(p, need, bar)
+            self._check_addresses(data, P, "the loop")
+            return (status, k) if status else (STATUS_OK, self.n_steps)
         loads, l = step_loads, self.loads.l  # τ_ext at the true q, before the step
         kernel = self._drift_kernel(arm) if self.symplectic else self.kernel
         status = 0
@@ -1098,6 +1109,29 @@ class CompiledRun:
                 break
         self._check_addresses(data, P, "the loop")
         return (status, k) if status else (STATUS_OK, self.n_steps)
+
+    def _drive(self, p, need, bar):
+        """The steps in the compiled loop :func:`drive_steps` (in blocks of 1,000 for a
+        progress bar); (status, k) of the first failing step, or (0, n_steps + 1)."""
+        N = self.n_steps + 1
+        step = _function_address(self.kernel, (types.int64, types.int64))
+        if need is None:
+            need, loads = np.zeros(0, dtype=np.bool_), _function_address(no_loads, _LOADS_SIG)
+        else:
+            need, loads = (
+                np.asarray(need, dtype=np.bool_),
+                _function_address(step_loads, _LOADS_SIG),
+            )
+        block = N if bar is None else 1000
+        k, status = 0, 0
+        with _raised_in_kernels() as raised:
+            while k < N and not status and not raised:
+                end = min(k + block, N)
+                status, k_next = drive_steps(step, loads, k, end, p, self.loads.l, need)
+                if bar is not None and not status:
+                    bar.update(k_next - k)
+                k = k_next
+        return status, k
 
     def _drift_kernel(self, arm):
         """integrator="symplectic": the kick (the step kernel), then the drift's fixed
@@ -1217,6 +1251,68 @@ def prepare(spec, sensing=None):
                 "importable by name"
             )
     return CompiledRun(spec, specs[0][1], [s for _, s in specs[1:]], sensing), None
+
+
+def _function_address(dispatcher, args):
+    """A compiled kernel as a numba first-class function (numba's
+    ``CompileResultWAP``: its C wrapper's address): :func:`drive_steps` calls it
+    through that address, so one compiled driver serves every generated step kernel
+    (a direct call would compile, and link, the driver once per kernel: seconds of a
+    cold start)."""
+    import numba.experimental.function_type  # noqa: F401 - registers the typing
+
+    args = tuple(args)
+    if args not in dispatcher.overloads:
+        dispatcher.compile(args)
+    return types.CompileResultWAP(dispatcher.overloads[args])
+
+
+@contextmanager
+def _raised_in_kernels():
+    """A list that receives the first exception a kernel called through its C wrapper
+    raised in this thread (numba reports it as "unraisable" and the call returns); it
+    is raised again when the block ends, as a call from Python would have raised it."""
+    raised: list = []
+    me, previous = threading.get_ident(), sys.unraisablehook
+
+    def hook(info):
+        if threading.get_ident() == me and info.exc_value is not None:
+            if not raised:
+                raised.append(info.exc_value)
+            return
+        previous(info)
+
+    sys.unraisablehook = hook
+    try:
+        yield raised
+    finally:
+        sys.unraisablehook = previous
+    if raised:
+        raise raised[0]
+
+
+_LOADS_SIG = (types.int64, types.int64, types.int64)
+
+
+@njit(cache=True)
+def no_loads(k, p, l):
+    """The loads kernel of a run without loads (never called: ``need`` is empty)."""
+    return 0
+
+
+@njit(cache=True)
+def drive_steps(step, loads, k0, k1, p, l, need):
+    """Steps k0 .. k1 − 1 of a run in compiled code: ``loads(k, p, l)`` where need[k]
+    (need empty: none), then ``step(k, p)``; (status, k) of the first step whose status
+    is not 0, else (0, k1). ``step`` and ``loads`` are first-class functions
+    (:func:`_function_address`): the same kernels the Python driver calls."""
+    for k in range(k0, k1):
+        if need.size and need[k]:
+            loads(k, p, l)
+        status = step(k, p)
+        if status:
+            return status, k
+    return 0, k1
 
 
 def _entry_point(kernel):
