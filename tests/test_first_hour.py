@@ -260,6 +260,21 @@ def test_slow_notice_prints_once_and_only_when_slow(capsys):
     assert capsys.readouterr().err == "slow block\n"
 
 
+def test_slow_notices_share_one_thread():
+    """Every notice block of a process is watched by one daemon thread (a timer thread
+    per block cost ~0.15 ms of every run); a block that ends in time prints nothing."""
+    import threading
+
+    from fjr_pin.loop import jit
+
+    for i in range(50):
+        with jit.slow_notice(f"never printed {i}", after=30.0):
+            pass
+    watchers = [t for t in threading.enumerate() if t.name == "fjr-pin notices"]
+    assert len(watchers) == 1 and watchers[0].daemon
+    assert not any(m.startswith("never printed") for m in jit._NOTICED)
+
+
 def test_dob_frequency_runs_compiled_and_agrees_with_eq_6(recwarn):
     """Its default integrator is a compiled one (no fallback warning) and the measured
     |y/d| still matches the sampled eq. (6) within the scenario's MATCH_DB."""

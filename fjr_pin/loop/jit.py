@@ -17,6 +17,7 @@ import hashlib
 import os
 import sys
 import threading
+import time
 from collections.abc import Iterable
 from contextlib import contextmanager
 from pathlib import Path
@@ -114,6 +115,54 @@ register_kernel_files("fjr_pin", FJR_PIN_KERNEL_FILES)
 _NOTICED: set[str] = set()
 
 
+class _NoticeWatch:
+    """One daemon thread per process that prints the notices of the blocks still open
+    at their deadline (a timer thread per block cost ~0.15 ms of every run)."""
+
+    def __init__(self):
+        self.cond = threading.Condition()
+        self.open: dict[int, tuple[float, str]] = {}  # token -> (deadline, message)
+        self.thread: threading.Thread | None = None
+        self.next = 0
+
+    def enter(self, message: str, after: float) -> int:
+        with self.cond:
+            self.next += 1
+            self.open[self.next] = (time.monotonic() + after, message)
+            if self.thread is None or not self.thread.is_alive():
+                self.thread = threading.Thread(
+                    target=self._watch, name="fjr-pin notices", daemon=True
+                )
+                self.thread.start()
+            self.cond.notify()
+            return self.next
+
+    def leave(self, token: int) -> None:
+        with self.cond:
+            self.open.pop(token, None)
+
+    def _watch(self) -> None:
+        with self.cond:
+            while True:
+                if not self.open:
+                    self.cond.wait()
+                    continue
+                token, (deadline, message) = min(self.open.items(), key=lambda kv: kv[1][0])
+                wait = deadline - time.monotonic()
+                if wait > 0:
+                    self.cond.wait(wait)
+                    continue
+                del self.open[token]
+                if message not in _NOTICED:
+                    print(message, file=sys.stderr, flush=True)
+                    _NOTICED.add(message)
+
+
+_WATCH = _NoticeWatch()
+if hasattr(os, "register_at_fork"):  # a forked child has no watch thread, maybe a held lock
+    os.register_at_fork(after_in_child=lambda: globals().update(_WATCH=_NoticeWatch()))
+
+
 @contextmanager
 def slow_notice(message: str, after: float = 1.0):
     """Print ``message`` on stderr once per process if the block takes over ``after`` [s]
@@ -121,15 +170,9 @@ def slow_notice(message: str, after: float = 1.0):
     if message in _NOTICED:
         yield
         return
-
-    def say():
-        _NOTICED.add(message)
-        print(message, file=sys.stderr, flush=True)
-
-    timer = threading.Timer(after, say)
-    timer.daemon = True
-    timer.start()
+    watch = _WATCH
+    token = watch.enter(message, after)
     try:
         yield
     finally:
-        timer.cancel()
+        watch.leave(token)
