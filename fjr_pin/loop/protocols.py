@@ -124,13 +124,13 @@ def output_layout(names, n: int) -> list[tuple[str, int, tuple]]:
     for entry in names:
         name, shape = (entry, (n,)) if isinstance(entry, str) else (entry[0], tuple(entry[1]))
         layout.append((name, col, shape))
-        col += int(np.prod(shape, dtype=int))
+        col += math.prod(shape)
     return layout
 
 
 def output_width(names, n: int) -> int:
     """Length of an observer's flat output vector (see :func:`output_layout`)."""
-    return sum(int(np.prod(shape, dtype=int)) for _, _, shape in output_layout(names, n))
+    return sum(math.prod(shape) for _, _, shape in output_layout(names, n))
 
 
 def output_names(names) -> list[str]:
@@ -144,7 +144,7 @@ def observer_outputs(names, out) -> dict[str, np.ndarray]:
     fixed = output_width([e for e in names if not isinstance(e, str)], 0)
     n = (out.shape[0] - fixed) // max(vectors, 1)
     return {
-        name: out[c : c + int(np.prod(shape, dtype=int))].reshape(shape).copy()
+        name: out[c : c + math.prod(shape)].reshape(shape).copy()
         for name, c, shape in output_layout(names, n)
     }
 
