@@ -65,6 +65,7 @@ __all__ = [
     "COND_LIMIT",
     "joint_links",
     "onset_end",
+    "onset_end_rows",
     "contact_joints",
     "ONSET_WINDOW",
     "ISOLATION_RATIO",
@@ -426,15 +427,6 @@ RELEASE_S = 0.03
 SMOOTHING_S = 0.005
 
 
-def _centred_mean(x: np.ndarray, w: int) -> np.ndarray:
-    """Centred moving mean of the rows of ``x`` over ``w`` samples (shorter at the ends)."""
-    n = x.shape[0]
-    c = np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)])
-    k = np.arange(n)
-    lo, hi = np.maximum(0, k - w // 2), np.minimum(n, k + w // 2 + 1)
-    return (c[hi] - c[lo]) / (hi - lo).reshape(-1, *([1] * (x.ndim - 1)))
-
-
 def onset_end(t, r, onset: float | None = None) -> int:
     """Number of rows of an event's onset window: from its first sample until the
     residual (smoothed over :data:`SMOOTHING_S`) has decayed along the direction it
@@ -442,25 +434,54 @@ def onset_end(t, r, onset: float | None = None) -> int:
     :data:`DECAY` of that largest norm (the contact's rise and hold; once the residual
     decays — a release — later samples, and the transients of a release on other
     joints, do not count) — within ``onset`` seconds [s] of the first sample when
-    given."""
+    given. One compiled pass (:func:`onset_end_rows`)."""
     t = np.asarray(t, dtype=float)
     if t.size == 0:
         return 0
     within = t.size if onset is None else int(np.searchsorted(t, t[0] + onset, side="right"))
-    r = np.asarray(r, dtype=float)[: max(within, 1)]
+    r = np.ascontiguousarray(np.asarray(r, dtype=float)[: max(within, 1)])
     dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
     width = (lambda s: max(1, int(round(s / dt)))) if dt > 0 else (lambda s: 1)
-    sm = _centred_mean(r, width(SMOOTHING_S))
-    norm = np.linalg.norm(sm, axis=1)
-    from numpy.lib.stride_tricks import sliding_window_view
+    r = r.reshape(r.shape[0], -1)
+    return int(onset_end_rows(r, width(SMOOTHING_S), width(RELEASE_S), DECAY))
 
-    w = width(RELEASE_S)
-    padded = np.r_[np.full(w - 1, -1.0), norm]
-    ref = np.arange(norm.size) - (w - 1) + sliding_window_view(padded, w).argmax(axis=1)
-    big = norm[ref]
-    along = np.einsum("ij,ij->i", sm, sm[ref]) / np.where(big > 0, big, 1.0)
-    decayed = np.flatnonzero(along < DECAY * big)
-    return max(1, int(decayed[0]) if decayed.size else norm.size)
+
+@njit(cache=True)
+def onset_end_rows(r, smooth, span, decay):
+    """:func:`onset_end` on the rows of r (m, n): the centred moving mean of ``smooth``
+    samples (shorter at the ends), its norm, the sample of the largest norm over the
+    last ``span`` samples (the earliest of equal ones) and the first sample whose
+    smoothed residual along that one's is under ``decay`` × its norm; max(1, that
+    sample), or m when none."""
+    m, n = r.shape
+    c = np.zeros((m + 1, n))  # running sums: c[k] = Σ r[:k]
+    for k in range(m):
+        for j in range(n):
+            c[k + 1, j] = c[k, j] + r[k, j]
+    sm = np.empty((m, n))
+    norm = np.empty(m)
+    half = smooth // 2
+    for k in range(m):
+        lo, hi = max(0, k - half), min(m, k + half + 1)
+        s2 = 0.0
+        for j in range(n):
+            v = (c[hi, j] - c[lo, j]) / (hi - lo)
+            sm[k, j] = v
+            s2 += v * v
+        norm[k] = np.sqrt(s2)
+    for k in range(m):
+        ref = max(0, k - span + 1)
+        for i in range(ref + 1, k + 1):
+            if norm[i] > norm[ref]:
+                ref = i
+        big = norm[ref]
+        dot = 0.0
+        for j in range(n):
+            dot += sm[k, j] * sm[ref, j]
+        along = dot / (big if big > 0 else 1.0)
+        if along < decay * big:
+            return max(1, k)
+    return max(1, m)
 
 
 #: Share of the event's largest |r_i| under which a joint is not counted in contact

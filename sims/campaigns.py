@@ -592,6 +592,7 @@ def residual_statistics(
     iso = np.full(len(scales), -1, dtype=np.int64)
     first, last = _first_alarms(post[None, :] > scales[:, None], hold)
     windows = {}  # (k0, k1) -> onset window rows: one per distinct first alarm
+    bases = {}  # k0 -> the residual's pre-alarm baseline
     for i in np.flatnonzero(first >= 0):
         k0, k1 = int(first[i]), int(last[i])
         delay[i] = t[k_on + k0] - onset_s
@@ -604,7 +605,9 @@ def residual_statistics(
         # in contact: over the lower level (ISOLATION_LOWER x the threshold), and moved
         # from the pre-alarm baseline (observers.collision.contact_joints)
         lower = ISOLATION_LOWER * scales[i] * thresholds
-        base = pre_event_baseline(t, r, k_on + k0)
+        if k0 not in bases:
+            bases[k0] = pre_event_baseline(t, r, k_on + k0)
+        base = bases[k0]
         joints = contact_joints(
             A_post[k0 : k0 + e] > ISOLATION_LOWER * scales[i], r[seg][:e], base, lower
         )

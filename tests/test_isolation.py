@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import fjr_pin as fp
 import observers as ob
@@ -195,6 +197,59 @@ def test_the_onset_window_lasts_until_the_release_not_until_noise_or_motion(seed
     t_end = t[k0 + e]
     decay = -np.log(DECAY) / K_O
     assert t_off <= t_end <= t_off + decay + SMOOTHING_S / 2 + 2 * DT, (t_end, t_off)
+
+
+def _onset_end_numpy(t, r, onset=None):
+    """onset_end as numpy expressions (the implementation before it was compiled): the
+    independent reference of the compiled pass."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    from observers.collision import DECAY, RELEASE_S, SMOOTHING_S
+
+    t = np.asarray(t, dtype=float)
+    if t.size == 0:
+        return 0
+    within = t.size if onset is None else int(np.searchsorted(t, t[0] + onset, side="right"))
+    r = np.asarray(r, dtype=float)[: max(within, 1)]
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
+    width = (lambda s: max(1, int(round(s / dt)))) if dt > 0 else (lambda s: 1)
+    w0, n = width(SMOOTHING_S), r.shape[0]
+    c = np.concatenate([np.zeros((1, *r.shape[1:])), np.cumsum(r, axis=0)])
+    k = np.arange(n)
+    lo, hi = np.maximum(0, k - w0 // 2), np.minimum(n, k + w0 // 2 + 1)
+    sm = (c[hi] - c[lo]) / (hi - lo)[:, None]
+    norm = np.linalg.norm(sm, axis=1)
+    w = width(RELEASE_S)
+    padded = np.r_[np.full(w - 1, -1.0), norm]
+    ref = np.arange(norm.size) - (w - 1) + sliding_window_view(padded, w).argmax(axis=1)
+    big = norm[ref]
+    along = np.einsum("ij,ij->i", sm, sm[ref]) / np.where(big > 0, big, 1.0)
+    decayed = np.flatnonzero(along < DECAY * big)
+    return max(1, int(decayed[0]) if decayed.size else norm.size)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 9),
+    dt=st.sampled_from([1e-4, 5e-4, 1e-3, 2e-3, 4e-3]),
+    onset=st.sampled_from([None, 0.02, 0.1]),
+    hold=st.floats(0.0, 0.5),
+    noise=st.floats(0.0, 0.5),
+)
+def test_onset_end_is_the_numpy_definition(seed, n, dt, onset, hold, noise):
+    """The compiled onset_end gives the window of the numpy expressions it replaced, on
+    events of every shape (a rise, a held torque that sags or grows, a release, sensor
+    noise up to half the torque, 1 to 9 joints, several sampling periods and caps)."""
+    from observers.collision import onset_end
+
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(1, 400))
+    t = np.arange(m) * dt
+    shape = np.minimum(1.0, t / max(hold * 0.2, dt)) * (1.0 + rng.uniform(-0.5, 0.5) * t)
+    shape[t > hold] *= np.exp(-50.0 * (t[t > hold] - hold))
+    r = shape[:, None] * rng.normal(0, 1, n) + noise * rng.normal(0, 1, (m, n))
+    assert onset_end(t, r, onset) == _onset_end_numpy(t, r, onset)
 
 
 def test_a_sustained_small_distal_torque_counts_a_ringing_one_does_not():
