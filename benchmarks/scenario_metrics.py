@@ -57,6 +57,15 @@ relative where the value is not itself at the round-off floor (a stick-slip
 oscillation of friction-observer, 0.0076414069267 -> 0.0076414069244, the largest),
 ≤ 1.2e-11 absolute everywhere; every compiled/Python pair that was identical is still
 identical.
+``scenario_metrics_bc45028.json``: after the loads' and the detector's point Jacobians
+came from the kinetics' placements instead of ``computeJointJacobians`` (issue 24,
+eighth session; the compiled step driver, the notice thread and the compiled
+``onset_end`` after it changed no bit). Against 0aaf75d: only runs with a load moved
+(their τ_ext at round-off, and what follows from it); 4 metrics of collision moved,
+≤ 1.1e-12 relative (force_estimate_rel_error 0.01441545321401755 ->
+0.014415453214033045, the largest); seed-dob, friction-observer, tomei-pd and
+dob-frequency are bit-identical, and every compiled/Python pair that was identical is
+still identical.
 """
 
 from __future__ import annotations
