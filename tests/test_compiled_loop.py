@@ -239,11 +239,49 @@ def test_an_exception_in_a_kernel_is_raised_as_in_the_python_loop(planar_2r, mon
     monkeypatch.setattr(fast, "COMPILED_DRIVER", driver == "compiled")
     calls, real = [], fast.drive_steps
     monkeypatch.setattr(fast, "drive_steps", lambda *a: calls.append(a[2:4]) or real(*a))
-    plant = fp.RigidPlant(planar_2r)
+    import sys
+
+    plant, hook = fp.RigidPlant(planar_2r), sys.unraisablehook
     with pytest.raises(ValueError, match="raising_pd_kernel: step 5"):
         fp.simulate(plant, RaisingPD(10.0, 1.0, [0.1, 0.2]), 0.02, 1e-3, compiled=True)
     assert calls == ([(0, 21)] if driver == "compiled" else [])
+    assert sys.unraisablehook is hook  # put back
     ctl = fp.JointPDGravity(10.0, 1.0, [0.1, 0.2])
     fast_r = fp.simulate(plant, ctl, 0.02, 1e-3, compiled=True)
     slow = fp.simulate(plant, ctl, 0.02, 1e-3, compiled=False)
     assert fast_r.meta["compiled"] and np.array_equal(fast_r.q, slow.q)
+
+
+def test_kernel_exceptions_go_to_their_own_thread(planar_2r):
+    """Two threads run the compiled driver at once: the one whose kernel raises gets
+    its exception, the other finishes with the Python loop's result, and the process's
+    unraisable hook is the one it had before."""
+    import sys
+    import threading
+
+    from helpers import RaisingPD
+
+    plant = fp.RigidPlant(planar_2r)
+    ctl = fp.JointPDGravity(10.0, 1.0, [0.1, 0.2])
+    want = fp.simulate(plant, ctl, 0.5, 1e-3, compiled=False)
+    before = sys.unraisablehook
+    got: dict = {}
+
+    def raising():
+        try:
+            fp.simulate(fp.RigidPlant(planar_2r), RaisingPD(10.0, 1.0, [0.1, 0.2]), 0.5, 1e-3,
+                        compiled=True)  # fmt: skip
+        except ValueError as e:
+            got["raised"] = str(e)
+
+    def fine():
+        got["result"] = fp.simulate(fp.RigidPlant(planar_2r), ctl, 0.5, 1e-3, compiled=True)
+
+    threads = [threading.Thread(target=f) for f in (raising, fine, raising, fine)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert got["raised"] == "raising_pd_kernel: step 5"
+    assert np.array_equal(got["result"].q, want.q)
+    assert sys.unraisablehook is before

@@ -1122,7 +1122,7 @@ class CompiledRun:
                 np.asarray(need, dtype=np.bool_),
                 _function_address(step_loads, _LOADS_SIG),
             )
-        block = N if bar is None else 1000
+        block = 1000  # between blocks, Python sees Ctrl-C and updates the bar
         k, status = 0, 0
         with _raised_in_kernels() as raised:
             while k < N and not status and not raised:
@@ -1267,26 +1267,49 @@ def _function_address(dispatcher, args):
     return types.CompileResultWAP(dispatcher.overloads[args])
 
 
+class _KernelErrors:
+    """Where an exception raised inside a kernel called through its C wrapper goes:
+    numba reports it as "unraisable" (``sys.unraisablehook``) and the call returns.
+    One hook, installed while some thread runs the compiled driver, gives it to that
+    thread's open :func:`_raised_in_kernels` block and passes everything else on to
+    the hook it replaced."""
+
+    lock = threading.Lock()
+    local = threading.local()
+    depth = 0
+    previous = None
+
+
+def _kernel_error_hook(info):
+    """The ``sys.unraisablehook`` of :class:`_KernelErrors`."""
+    box = getattr(_KernelErrors.local, "box", None)
+    if box is not None and info.exc_value is not None:
+        if not box:
+            box.append(info.exc_value)
+        return
+    (_KernelErrors.previous or sys.__unraisablehook__)(info)
+
+
 @contextmanager
 def _raised_in_kernels():
     """A list that receives the first exception a kernel called through its C wrapper
-    raised in this thread (numba reports it as "unraisable" and the call returns); it
-    is raised again when the block ends, as a call from Python would have raised it."""
+    raises in this thread; it is raised again when the block ends, as a call from
+    Python would have raised it."""
+    K = _KernelErrors
     raised: list = []
-    me, previous = threading.get_ident(), sys.unraisablehook
-
-    def hook(info):
-        if threading.get_ident() == me and info.exc_value is not None:
-            if not raised:
-                raised.append(info.exc_value)
-            return
-        previous(info)
-
-    sys.unraisablehook = hook
+    with K.lock:
+        if K.depth == 0 or sys.unraisablehook is not _kernel_error_hook:
+            K.previous, sys.unraisablehook = sys.unraisablehook, _kernel_error_hook
+        K.depth += 1
+    K.local.box = raised
     try:
         yield raised
     finally:
-        sys.unraisablehook = previous
+        K.local.box = None
+        with K.lock:
+            K.depth -= 1
+            if K.depth == 0 and sys.unraisablehook is _kernel_error_hook:
+                sys.unraisablehook, K.previous = K.previous, None
     if raised:
         raise raised[0]
 
