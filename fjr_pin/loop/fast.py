@@ -637,7 +637,6 @@ def step(k, p):
     cpar, cst = ctl_slices(F, I)
     _ctl(k, dt, Mm, {ctl_c}, gm, q, dq, th, w, tj, step_ref(k, F, I), cpar, cst, vec(F, I, V_TAU_C))
     return {tail}
-
 '''
 
 _OBS_CALL = """    par, st, out = obs_slices(k, F, I, R, {j})
@@ -701,7 +700,6 @@ def _compile_step(kernel, tag: str, variant: KernelVariant) -> None:
     if variant.symplectic:
         todo += [(step_drift, (i64,)), (step_finish_sensed, (i64, i64))]
         todo += [(step_hold, (i64, i64))] if not variant.flexible else []
-
     t0 = time.perf_counter()
     with slow_notice(COMPILING_NOTICE), _opt_level(STEP_OPT_LEVEL):
         for dispatcher, sig in todo:
