@@ -36,6 +36,10 @@ rotational part İ_O), with F_j = Y_j J̇_j + B_j J_j,
 
 O(n²) in all (n² entries) but O(n) work per joint, without 6×6 matrices.
 
+The same placements give the joint Jacobians and a point's world-aligned Jacobian
+(:func:`jacobian_sources_into`, :func:`point_jacobian_rows_into`): the loads and the
+collision detector's F̂ use them in both loops, without a Pinocchio call.
+
 Only the joints :class:`~fjr_pin.RobotArm` accepts: 1-DOF revolute or prismatic,
 aligned or not (one velocity coordinate each, nq = nv).
 """
