@@ -1490,11 +1490,10 @@ class CompiledLoads:
         a_q, _, _ = rigid_state_layout(n)  # q, q̇ lead both plants' states
         self.q = x[a_q : a_q + n]
         tau_ext[:] = 0.0
-        parts, self.python, self.joints = [], [], []
+        parts, self.python = [], []
         size = 0
         for load in self.loads:
             kind, par, joint = _load_parameters(load, arm, n_steps)
-            self.joints.append(joint)
             if kind in (LOAD_POINT_WRENCH, LOAD_TORQUE):
                 slot = (size, size + (6 if kind == LOAD_POINT_WRENCH else n))
                 self.python.append((load, kind, slot, *_window(load)))

@@ -319,7 +319,7 @@ class PointJacobian:
         model = arm.model
         fid = arm.link_frame_id(link)
         frame = model.frames[fid]
-        self.model, self.nv = model, arm.nv
+        self.nv = arm.nv
         self.kinetics = arm.kinetics
         self.joint = int(frame.parentJoint)
         #: The point in the frame of the joint that moves the link [m].
