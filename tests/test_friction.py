@@ -635,3 +635,35 @@ def test_kernels_compile_with_numba_nopython_unchanged():
     for name, args in cases:
         got, want = ns[name](*args), getattr(fr, name)(*args)
         np.testing.assert_allclose(np.array(got), np.array(want), rtol=1e-13, atol=0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    v=st.lists(st.floats(-5.0, 5.0), min_size=3, max_size=3),
+    z=st.lists(st.floats(-1e-4, 1e-4), min_size=3, max_size=3),
+    v_new=st.lists(st.floats(-5.0, 5.0), min_size=3, max_size=3),
+)
+def test_lugre_denominators_shared_by_a_step_change_no_bit(v, z, v_new):
+    """A step computes LuGre's d once (friction_linearize_into / friction_solve_joint
+    leave it in ``dens``, friction_advance_into reads it): F0, F1, v⁺ and z⁺ are the
+    bits of the calls that compute d themselves, and d is lugre_denominator's."""
+    model = LuGre(fc=0.3, fs=0.5, vs=0.02, sigma0=1e5, sigma1=300.0, sigma2=0.4)
+    kind, table = fr.friction_table(model, 3)
+    v, z, v_new, h = np.array(v), np.array(z), np.array(v_new), 1e-3
+    f0, f1, g0, g1, dens = (np.zeros(3) for _ in range(5))
+    fr.friction_linearize_into(kind, table, v, z, h, f0, f1)
+    fr.friction_linearize_into(kind, table, v, z, h, g0, g1, True, dens)
+    assert np.array_equal(f0, g0) and np.array_equal(f1, g1)
+    d = fr.lugre_denominator(v, h, *table[[0, 3, 4, 5]])
+    assert np.array_equal(dens, d)
+    z1, z2 = np.zeros(3), np.zeros(3)
+    fr.friction_advance_into(kind, table, v_new, v, z, h, z1)
+    fr.friction_advance_into(kind, table, v_new, v, z, h, z2, dens)
+    assert np.array_equal(z1, z2)
+    assert np.array_equal(z1, model.advance(v_new, v, z, h))
+    other = np.zeros(3)
+    for i in range(3):
+        a = fr.friction_solve_joint(kind, table, i, 0.5, 0.1, v[i], z[i], h)
+        b = fr.friction_solve_joint(kind, table, i, 0.5, 0.1, v[i], z[i], h, other)
+        assert a == b
+    assert np.array_equal(other, d)

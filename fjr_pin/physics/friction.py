@@ -64,10 +64,12 @@ __all__ = [
     "sigmoid_curve",
     "sigmoid_slope",
     "lugre_advance",
+    "lugre_advance_at",
     "lugre_denominator",
     "lugre_force",
     "lugre_g",
     "lugre_linearize",
+    "lugre_linearize_at",
     "lugre_steady_state",
     "lugre_step_force",
     "lugre_zdot",
@@ -185,7 +187,14 @@ def lugre_linearize(v, z, h, sigma0, sigma1, sigma2, fc, fs, vs):
 
     F1 = (σ0 h + σ1)/d + σ2 >= 0,  F0 = (σ0 + σ1/h) z/d − σ1 z/h.
     """
-    d = lugre_denominator(v, h, sigma0, fc, fs, vs)
+    return lugre_linearize_at(lugre_denominator(v, h, sigma0, fc, fs, vs), z, h, sigma0, sigma1, sigma2)
+
+
+@register_jitable
+def lugre_linearize_at(d, z, h, sigma0, sigma1, sigma2):
+    """(F0, F1) of :func:`lugre_linearize` given its denominator d (:func:`lugre_denominator`
+    at the start velocity): a step that needs d again (:func:`lugre_advance_at`) computes
+    its exp once."""
     f0 = (sigma0 + sigma1 / h) * z / d - sigma1 * z / h
     f1 = (sigma0 * h + sigma1) / d + sigma2
     return f0, f1
@@ -211,7 +220,13 @@ def lugre_advance(v_new, v, z, h, sigma0, fc, fs, vs):
     v⁺ makes z⁺ affine in v⁺, hence unbounded in v⁺. In the plant v⁺ − v = O(h), so
     the excess is O(h²·acceleration) per step.
     """
-    return (z + h * v_new) / lugre_denominator(v, h, sigma0, fc, fs, vs)
+    return lugre_advance_at(lugre_denominator(v, h, sigma0, fc, fs, vs), v_new, z, h)
+
+
+@register_jitable
+def lugre_advance_at(d, v_new, z, h):
+    """z⁺ = (z + h v⁺)/d of :func:`lugre_advance` given its denominator d."""
+    return (z + h * v_new) / d
 
 
 @register_jitable
@@ -234,7 +249,9 @@ KERNELS = (
     "lugre_force",
     "lugre_steady_state",
     "lugre_denominator",
+    "lugre_linearize_at",
     "lugre_linearize",
+    "lugre_advance_at",
     "lugre_advance",
     "lugre_step_force",
 )
@@ -256,27 +273,22 @@ FRICTION_CUSTOM = -1
 
 
 @register_jitable
-def friction_linearize_into(kind, table, v, z, h, f0, f1, curves=True):
+def friction_linearize_into(kind, table, v, z, h, f0, f1, curves=True, dens=None):
     """Write F0, F1 of the step (see ``linearize``) per joint into f0, f1 [N·m, N·m·s/rad].
 
     ``kind``/``table`` from :func:`friction_table`; v [rad/s] and z [rad] per joint.
     ``curves``: None when ``kind`` is known not to be FRICTION_CURVE (a compiled caller
     then does not compile the curve's law; numba prunes ``is None`` branches).
+    ``dens``: an n-vector that receives LuGre's denominators d (for
+    :func:`friction_advance_into` of the same step: one exp per joint, not two).
     """
     n = v.shape[0]
     for i in range(n):
         if kind == FRICTION_LUGRE:
-            a, b = lugre_linearize(
-                v[i],
-                z[i],
-                h,
-                table[0, i],
-                table[1, i],
-                table[2, i],
-                table[3, i],
-                table[4, i],
-                table[5, i],
-            )
+            d = lugre_denominator(v[i], h, table[0, i], table[3, i], table[4, i], table[5, i])
+            if dens is not None:
+                dens[i] = d
+            a, b = lugre_linearize_at(d, z[i], h, table[0, i], table[1, i], table[2, i])
         elif curves is not None and kind == FRICTION_CURVE:
             a, b = stribeck_linearize(
                 v[i], table[0, i], table[1, i], table[2, i], table[3, i], table[4, i], table[5, i]
@@ -288,17 +300,25 @@ def friction_linearize_into(kind, table, v, z, h, f0, f1, curves=True):
 
 
 @register_jitable
-def friction_advance_into(kind, table, v_new, v, z, h, z_new):
-    """Write the friction state after the step (see ``advance``) into z_new [rad]."""
+def friction_advance_into(kind, table, v_new, v, z, h, z_new, dens=None):
+    """Write the friction state after the step (see ``advance``) into z_new [rad].
+
+    ``dens``: LuGre's denominators at v, as :func:`friction_linearize_into` or
+    :func:`friction_solve_joint` left them for this step (the same numbers, not
+    computed again); None computes them.
+    """
     if kind == FRICTION_LUGRE:
         for i in range(v.shape[0]):
-            z_new[i] = lugre_advance(
-                v_new[i], v[i], z[i], h, table[0, i], table[3, i], table[4, i], table[5, i]
-            )
+            if dens is not None:
+                z_new[i] = lugre_advance_at(dens[i], v_new[i], z[i], h)
+            else:
+                z_new[i] = lugre_advance(
+                    v_new[i], v[i], z[i], h, table[0, i], table[3, i], table[4, i], table[5, i]
+                )
 
 
 @register_jitable
-def friction_solve_joint(kind, table, i, m, r, v, z, h):
+def friction_solve_joint(kind, table, i, m, r, v, z, h, dens=None):
     """Velocity and friction of one joint over a step: solve m v⁺ = r − h F(v⁺).
 
     m [kg·m²] is the joint's effective inertia in the step (e.g. B + hD), r [N·m·s]
@@ -313,6 +333,9 @@ def friction_solve_joint(kind, table, i, m, r, v, z, h):
       otherwise it slides with F = S(|v|) sign(r) + fv v⁺, S the Stribeck magnitude
       at the start speed (fs at rest, so break-away is continuous). An explicit sign
       instead makes a joint held below fc chatter around zero and creep.
+
+    ``dens``: an n-vector that receives LuGre's denominator d of joint i (for
+    :func:`friction_advance_into` of the same step).
     """
     if kind == FRICTION_CURVE and table[5, i] == 0.0:
         fc, fs, vs, fv, delta = table[0, i], table[1, i], table[2, i], table[3, i], table[4, i]
@@ -323,9 +346,10 @@ def friction_solve_joint(kind, table, i, m, r, v, z, h):
         v_new = (r - h * mag * sgn) / (m + h * fv)
         return v_new, mag * sgn + fv * v_new
     if kind == FRICTION_LUGRE:
-        f0, f1 = lugre_linearize(
-            v, z, h, table[0, i], table[1, i], table[2, i], table[3, i], table[4, i], table[5, i]
-        )
+        d = lugre_denominator(v, h, table[0, i], table[3, i], table[4, i], table[5, i])
+        if dens is not None:
+            dens[i] = d  # for friction_advance_into of the same step
+        f0, f1 = lugre_linearize_at(d, z, h, table[0, i], table[1, i], table[2, i])
     elif kind == FRICTION_CURVE:
         f0, f1 = stribeck_linearize(
             v, table[0, i], table[1, i], table[2, i], table[3, i], table[4, i], table[5, i]

@@ -107,7 +107,6 @@ from fjr_pin.physics.friction import (
     friction_is_set_valued,
     friction_linearize_into,
     friction_solve_joint,
-    lugre_denominator,
 )
 from fjr_pin.physics.plant import (
     StepOutput,
@@ -137,8 +136,8 @@ SET_VALUED_TOL, SET_VALUED_MAX_ITERATIONS = 1e-13, 100
 def implicit_buffer_layout(n):
     """Offsets in the buffer of :func:`implicit_flexible_step_into`: (M_prev, C_prev,
     g_prev, Mt, A, vectors, end). buf[0] is the history flag; M_{n−1}, C_{n−1}, M̃, A
-    are n × n, g_{n−1} n long, and the nine n-vectors rhs, a, beta, c, mv, fa, fb, gt,
-    ubar follow one another from ``vectors``."""
+    are n × n, g_{n−1} n long, and the ten n-vectors rhs, a, beta, c, mv, fa, fb, gt,
+    ubar, dens follow one another from ``vectors``."""
     nn = n * n
     o_M = 1
     o_C = o_M + nn
@@ -146,7 +145,7 @@ def implicit_buffer_layout(n):
     o_Mt = o_g + n
     o_A = o_Mt + nn
     o_vec = o_A + nn
-    return o_M, o_C, o_g, o_Mt, o_A, o_vec, o_vec + 9 * n
+    return o_M, o_C, o_g, o_Mt, o_A, o_vec, o_vec + 10 * n
 
 
 @register_jitable
@@ -242,15 +241,15 @@ def _set_valued_solve_into(
 
 
 @njit(cache=True)
-def _mean_friction_into(fkind, ftable, w, z, h, fa, fb):
-    """F0 + F1·θ̇⁺ about θ̇ (in fa, fb) -> F̄ = fa + fb·θ̇⁺, the friction over the step at ū."""
+def _mean_friction_into(fkind, ftable, w, z, h, fa, fb, dens):
+    """F0 + F1·θ̇⁺ about θ̇ (in fa, fb) -> F̄ = fa + fb·θ̇⁺, the friction over the step at ū
+    (dens: LuGre's d at θ̇, from :func:`friction_linearize_into`)."""
     for i in range(w.shape[0]):
         f0, f1 = fa[i], fb[i]
         fa[i] = f0 + 0.5 * f1 * w[i]  # F0 + F1 ū
         fb[i] = 0.5 * f1
         if fkind == FRICTION_LUGRE:  # − ½σ0 (z⁺ − z), z⁺ = (z + h ū)/d
-            s0 = ftable[0, i]
-            d = lugre_denominator(w[i], h, s0, ftable[3, i], ftable[4, i], ftable[5, i])
+            s0, d = ftable[0, i], dens[i]
             fa[i] -= 0.5 * s0 * ((z[i] + 0.5 * h * w[i]) / d - z[i])
             fb[i] -= 0.25 * s0 * h / d
 
@@ -307,6 +306,7 @@ def implicit_flexible_step_into(
         buf[o + 6 * n : o + 7 * n],
     )  # fmt: skip
     gt, ubar = buf[o + 7 * n : o + 8 * n], buf[o + 8 * n : o + 9 * n]
+    dens = buf[o + 9 * n : o + 10 * n]  # LuGre's d at θ̇: one exp per joint and step
     a_q, a_v, a_th, a_w, a_z = flexible_state_layout(n)
     v, w, z = x[a_v : a_v + n], x[a_w : a_w + n], x[a_z:]
     s_new, u_new = x_new[a_v : a_v + n], x_new[a_w : a_w + n]
@@ -330,8 +330,8 @@ def implicit_flexible_step_into(
         elif fkind == FRICTION_NONE:
             fa[:], fb[:] = 0.0, 0.0
         else:
-            friction_linearize_into(fkind, ftable, w, z, h, fa, fb)  # F0, F1 at w
-        _mean_friction_into(fkind, ftable, w, z, h, fa, fb)
+            friction_linearize_into(fkind, ftable, w, z, h, fa, fb, True, dens)  # F0, F1 at w
+        _mean_friction_into(fkind, ftable, w, z, h, fa, fb, dens)
         _eliminate_motor_into(x, v, w, tau_m, tau_ext, K, B, D, h, A, mv, gt, fa, fb, a, beta, rhs)
         lu_factor_into(A)
         lu_solve_into(A, rhs, s_new)
@@ -340,7 +340,7 @@ def implicit_flexible_step_into(
         x_new[a_q + i] = x[a_q + i] + 0.5 * h * (v[i] + s_new[i])
         x_new[a_th + i] = x[a_th + i] + 0.5 * h * (w[i] + u_new[i])
     if fkind != FRICTION_CUSTOM:
-        friction_advance_into(fkind, ftable, ubar, w, z, h, x_new[a_z:])
+        friction_advance_into(fkind, ftable, ubar, w, z, h, x_new[a_z:], dens)
 
 
 class _History:

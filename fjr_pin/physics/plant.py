@@ -106,8 +106,10 @@ def state_is_valid(x, n, flexible, max_velocity):
 
 @register_jitable
 def step_work_shape(n: int) -> tuple[int, int]:
-    """Shape of the scratch array the step kernels take for n joints."""
-    return (6 + n, n)
+    """Shape of the scratch array the step kernels take for n joints: rows 0-5 the
+    steps' vectors, rows 6 to 6 + n the Cholesky factor, row 6 + n LuGre's denominators
+    (one exp per joint and step, shared by the friction's linearization and advance)."""
+    return (7 + n, n)
 
 
 @njit(cache=True)
@@ -311,7 +313,7 @@ def flexible_step_into(
     """
     n = K.shape[0]
     F0, F1, rhs, mv, zero = work[0, :n], work[1, :n], work[2, :n], work[3, :n], work[4, :n]
-    L = work[6 : 6 + n, :n]
+    L, dens = work[6 : 6 + n, :n], work[6 + n, :n]
     a_q, a_v, a_th, a_w, a_z = flexible_state_layout(n)
     for i in range(n):
         zero[i] = 0.0
@@ -325,7 +327,7 @@ def flexible_step_into(
             F = F0[i] + F1[i] * w_new
         else:
             zi = x[a_z + i] if x.shape[0] > a_z else 0.0  # no state without friction
-            w_new, F = friction_solve_joint(fkind, ftable, i, m, r, w, zi, h)
+            w_new, F = friction_solve_joint(fkind, ftable, i, m, r, w, zi, h, dens)
         x_new[a_w + i] = w_new
         tau_f[i] = -F
         rhs[i] = h * (spring_damper_torque(K[i], D[i], q, v, th, w_new) - g[i] + tau_ext[i])
@@ -340,7 +342,7 @@ def flexible_step_into(
         x_new[a_th + i] = x[a_th + i] + h * x_new[a_w + i]
     if fkind != FRICTION_CUSTOM:
         w, z = x[a_w : a_w + n], x[a_z:]
-        friction_advance_into(fkind, ftable, x_new[a_w : a_w + n], w, z, h, x_new[a_z:])
+        friction_advance_into(fkind, ftable, x_new[a_w : a_w + n], w, z, h, x_new[a_z:], dens)
 
 
 @njit(cache=True)
@@ -360,7 +362,7 @@ def rigid_step_into(
     """
     n = tau.shape[0]
     F0, F1, rhs, mv, F = work[0, :n], work[1, :n], work[2, :n], work[3, :n], work[4, :n]
-    shift = work[5, :n]
+    shift, dens = work[5, :n], work[6 + n, :n]
     L = work[6 : 6 + n, :n]
     a_q, a_v, a_z = rigid_state_layout(n)
     v, z, v_new = x[a_v : a_v + n], x[a_z:], x_new[a_v : a_v + n]
@@ -389,7 +391,7 @@ def rigid_step_into(
                 break
     else:
         if fkind != FRICTION_CUSTOM:
-            friction_linearize_into(fkind, ftable, v, z, h, F0, F1, curves)
+            friction_linearize_into(fkind, ftable, v, z, h, F0, F1, curves, dens)
         for i in range(n):
             rhs[i] -= h * F0[i]
             shift[i] = h * F1[i]
@@ -399,8 +401,8 @@ def rigid_step_into(
     for i in range(n):
         x_new[a_q + i] = x[a_q + i] + h * v_new[i]
         tau_f[i] = -F[i]
-    if fkind != FRICTION_CUSTOM:
-        friction_advance_into(fkind, ftable, v_new, v, z, h, x_new[a_z:])
+    if fkind != FRICTION_CUSTOM:  # LuGre is never set-valued: dens is filled above
+        friction_advance_into(fkind, ftable, v_new, v, z, h, x_new[a_z:], dens)
 
 
 def _layout(keys, offsets, n, nz) -> dict[str, slice]:
