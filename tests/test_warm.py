@@ -203,3 +203,35 @@ def test_a_variant_is_looked_at_once_per_process(monkeypatch):
     assert len(calls) == first  # the same variant: nothing checked again
     assert not warm.compile_cold_kernels(spec(plants["flexible"]))
     assert len(calls) > first  # another variant: checked
+
+
+class _RecordingCompile:
+    """A stand-in dispatcher that records numba's optimisation level at each compile."""
+
+    def __init__(self, seen, name):
+        self.overloads, self.seen, self.name = {}, seen, name
+
+    def compile(self, sig):
+        from numba.core import config as numba_config
+
+        self.seen.append((self.name, int(numba_config.OPT)))
+
+
+def test_the_coriolis_matrix_compiles_at_numbas_level_before_the_step(monkeypatch):
+    """The step kernel compiles at STEP_OPT_LEVEL, but the Coriolis matrix it calls
+    (0.91 µs at level 1, 0.62 at 3 on the panda) is compiled first at numba's own level,
+    and only for a step that computes the matrix."""
+    from numba.core import config as numba_config
+
+    monkeypatch.delenv("NUMBA_OPT", raising=False)
+    default = int(numba_config.OPT)
+    assert default != fast.STEP_OPT_LEVEL  # else this test could not tell them apart
+    seen = []
+    monkeypatch.setattr(fast, "coriolis_matrix_after", _RecordingCompile(seen, "matrix"))
+    variant = fast.KernelVariant._from(True, False, True, False, 2, np.zeros((6, 2)))
+    fast._compile_step(_RecordingCompile(seen, "step"), "t1", variant, matrix=True)
+    assert seen == [("matrix", default), ("step", fast.STEP_OPT_LEVEL)]
+    assert int(numba_config.OPT) == default  # put back
+    seen.clear()
+    fast._compile_step(_RecordingCompile(seen, "step"), "t2", variant, matrix=False)
+    assert seen == [("step", fast.STEP_OPT_LEVEL)]

@@ -656,9 +656,12 @@ COMPILING_NOTICE = "compiling the simulation kernels (first run only) …"
 
 
 #: numba's LLVM optimisation level while a step kernel compiles (and every kernel it calls
-#: that compiles with it), unless NUMBA_OPT is set. The step's time is the same at 1 as at
-#: numba's default 3 (panda, benchmarks/step_cost.py: 7.9 µs both) while a cold first run
-#: compiles ~2 s faster: most of the step is Pinocchio's, and the kernels are short loops.
+#: that compiles with it), unless NUMBA_OPT is set. The step's time was the same at 1 as at
+#: numba's default 3 (panda, benchmarks/step_cost.py: 7.9 µs both, when Pinocchio computed
+#: the terms) while a cold first run compiles ~2 s faster: the step's own kernels are short
+#: loops. The kinetics kernels are the exception, compiled at numba's default level
+#: (before the step, which then uses them): the Coriolis matrix (O(n²) entries) takes 0.91
+#: µs at 1 and 0.62 at 3 on the panda (the recursion for C q̇, Cᵀq̇, g: 0.71 at both).
 STEP_OPT_LEVEL = 1
 
 
@@ -686,24 +689,32 @@ def _opt_level(level: int):
             numba_config.OPT = saved
 
 
-def _compile_step(kernel, tag: str, variant: KernelVariant) -> None:
+def _compile_step(kernel, tag: str, variant: KernelVariant, matrix: bool = False) -> None:
     """Compile the step kernel for (k, p) — or load it from numba's cache — now, with
     the drift kernels the driver calls after it in a symplectic run.
 
+    ``matrix``: the step computes the Coriolis matrix; its kernel
+    (:func:`~fjr_pin.model.kinetics.coriolis_matrix_after`) is compiled first, at numba's
+    own optimisation level (:data:`STEP_OPT_LEVEL`'s note), and the step then uses it.
     Prints :data:`COMPILING_NOTICE` if that takes more than a second and records the
     time in :func:`compile_seconds`.
     """
     if not hasattr(kernel, "compile") or kernel.overloads:
         return
+    from fjr_pin.loop.warm import matrix_signature
+
     i64 = types.int64
     todo = [(kernel, (i64, i64))]
     if variant.symplectic:
         todo += [(step_drift, (i64,)), (step_finish_sensed, (i64, i64))]
         todo += [(step_hold, (i64, i64))] if not variant.flexible else []
     t0 = time.perf_counter()
-    with slow_notice(COMPILING_NOTICE), _opt_level(STEP_OPT_LEVEL):
-        for dispatcher, sig in todo:
-            dispatcher.compile(sig)
+    with slow_notice(COMPILING_NOTICE):
+        if matrix and hasattr(coriolis_matrix_after, "compile"):
+            coriolis_matrix_after.compile(matrix_signature())
+        with _opt_level(STEP_OPT_LEVEL):
+            for dispatcher, sig in todo:
+                dispatcher.compile(sig)
     _COMPILE_SECONDS.setdefault(tag, time.perf_counter() - t0)
 
 
@@ -883,7 +894,7 @@ def _step_kernel(ctl_fn, obs_fns, variant: KernelVariant, forms=None):
     module = importlib.util.module_from_spec(spec)
     sys.modules[modname] = module
     spec.loader.exec_module(module)
-    _compile_step(module.step, tag, variant)
+    _compile_step(module.step, tag, variant, "True" in (c_true, c_meas))
     _KERNEL_CACHE[tag] = module.step
     return module.step, tag
 

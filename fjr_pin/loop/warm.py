@@ -188,11 +188,8 @@ def _child(jobs) -> int:
             kinetics.mass_matrix_after.compile(matrix_signature())
         elif job == "gravity":
             kinetics.gravity_rows_into.compile(gravity_signature())
-        elif job == "matrix":
-            from fjr_pin.loop import fast
-
-            with fast._opt_level(fast.STEP_OPT_LEVEL):  # as inside the step kernel
-                kinetics.coriolis_matrix_after.compile(matrix_signature())
+        elif job == "matrix":  # numba's default level, as fast._compile_step compiles it
+            kinetics.coriolis_matrix_after.compile(matrix_signature())
         else:
             return 2
     return 0
