@@ -194,7 +194,7 @@ def time_calls(arm, n_iter) -> dict:
         "computeGeneralizedGravity": lambda: pin.computeGeneralizedGravity(m, d, q),
         "rnea": lambda: pin.rnea(m, d, q, v, z),
         "computeCentroidalMomentum": lambda: pin.computeCentroidalMomentum(m, d, q, v),
-        "kinetics": lambda: coriolis_gravity_into(T, g0, q, v, W, c, ct, g),
+        "kinetics": lambda: coriolis_gravity_into(T, g0, q, v, W, c, ct, g, True),
     }
     res = {}
     for name, f in calls.items():
@@ -231,7 +231,7 @@ def _kinetics_loop():
         @njit(cache=False)
         def loop(T, g0, q, v, W, c, ct, g, WI, M, mass, n):
             for _ in range(n):
-                coriolis_gravity_into(T, g0, q, v, W, c, ct, g)
+                coriolis_gravity_into(T, g0, q, v, W, c, ct, g, True)
                 if mass:
                     mass_matrix_after(T, W, WI, M)
 

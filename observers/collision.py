@@ -849,7 +849,7 @@ class CollisionDetector:
         mo_out = np.concatenate([self.observer.last_output.get(key, np.zeros(n))
                                  for key in ("r", "p", "p_hat")])  # fmt: skip
         st = np.concatenate([self.logic._logic, mo_st, mo_out])
-        return CompiledSpec(collision_kernel, par, st, tuple(self._names), coriolis="vectors")
+        return CompiledSpec(collision_kernel, par, st, tuple(self._names), coriolis=spec.coriolis)
 
     def compiled_sync(self, st, out, k) -> None:
         """Take the state back from a compiled run that ended at step k (the momentum

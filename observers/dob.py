@@ -469,7 +469,7 @@ class DisturbanceObserver:
             self._par,
             self._st,
             self._names,
-            coriolis="vectors",
+            coriolis="transpose",
         )
 
     def compiled_spec(self):
@@ -478,7 +478,7 @@ class DisturbanceObserver:
         if self._st is None or self.model.kind == "arm":
             return None
         return CompiledSpec(
-            dob_kernel, self._par, self._st.copy(), tuple(self._names), coriolis="vectors"
+            dob_kernel, self._par, self._st.copy(), tuple(self._names), coriolis="transpose"
         )
 
     def compiled_sync(self, st, out, k) -> None:

@@ -197,7 +197,7 @@ class _MotorObserver:
             self._par,
             self._st,
             self._names,
-            coriolis="vectors",
+            coriolis="transpose",
         )
         self._k = step.k
         return self._out
@@ -207,7 +207,7 @@ class _MotorObserver:
         if self._k is None:
             return None
         return CompiledSpec(  # the kernels read neither C nor its products
-            self._kernel, self._par, self._st.copy(), tuple(self._names), coriolis="vectors"
+            self._kernel, self._par, self._st.copy(), tuple(self._names), coriolis="transpose"
         )
 
     def compiled_sync(self, st, out, k) -> None:

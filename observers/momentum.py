@@ -221,6 +221,12 @@ class MomentumObserver:
         return self.arm.nv
 
     @property
+    def _coriolis(self) -> str:
+        """The kernel's C argument (:mod:`fjr_pin.loop.protocols`): the Euler form reads
+        Cᵀq̇ alone, the matched form −C q̇."""
+        return "vectors" if self.discretization == "matched" else "transpose"
+
+    @property
     def last_step(self) -> int | None:
         """Index k of the last sample processed (None before reset)."""
         return self._k
@@ -311,7 +317,7 @@ class MomentumObserver:
             self._st,
             self._names,
             dtheta=dtheta,
-            coriolis="vectors",
+            coriolis=self._coriolis,
         )
         self._k = step.k
         return self._out
@@ -344,8 +350,9 @@ class MomentumObserver:
         if self._k is None or self._own_terms:
             return None
         return CompiledSpec(
-            momentum_kernel, self._par, self._st.copy(), tuple(self._names), coriolis="vectors"
-        )
+            momentum_kernel, self._par, self._st.copy(), tuple(self._names),
+            coriolis=self._coriolis,
+        )  # fmt: skip
 
     def compiled_sync(self, st, out, k) -> None:
         """Take the state and last outputs back from a compiled run that ended at step k."""

@@ -378,7 +378,7 @@ class RobustInternalLoopCompensator:
             self._par,
             self._st,
             self._names,
-            coriolis="vectors",
+            coriolis="transpose",
         )
 
     def compiled_spec(self):
@@ -387,7 +387,7 @@ class RobustInternalLoopCompensator:
         if self._Phi is None or self.model.kind == "arm":
             return None
         return CompiledSpec(
-            ric_kernel, self._par, self._st.copy(), tuple(self._names), coriolis="vectors"
+            ric_kernel, self._par, self._st.copy(), tuple(self._names), coriolis="transpose"
         )
 
     def compiled_sync(self, st, out, k) -> None:

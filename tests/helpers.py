@@ -77,3 +77,40 @@ class RaisingPD(_fp.JointPDGravity):
             raising_pd_kernel, np.zeros(1), np.zeros(n), ("tau_c",), np.zeros((1, 3 * n)),
             coriolis="vectors",
         )  # fmt: skip
+
+
+@njit(cache=True)
+def coriolis_probe_kernel(k, dt, M, C, g, q, dq, theta, dtheta, tau_j, tau_m_prev, par, st, out):
+    """Outputs the (2, n) C argument it is given: rows C[0] ("c") and C[1] ("ct")."""
+    n = q.shape[0]
+    for i in range(n):
+        out[i], out[n + i] = C[0, i], C[1, i]
+
+
+class CoriolisProbe:
+    """An observer whose outputs are its kernel's C argument, for a ``coriolis`` form
+    ("vectors" or "transpose"), in both loops."""
+
+    def __init__(self, dt, form, name="probe"):
+        self.dt, self.form, self.name = dt, form, name
+        self._names = ("c", "ct")
+
+    def reset(self, step):
+        self._k = step.k - 1
+
+    def update(self, step):
+        from fjr_pin.loop.protocols import call_observer_kernel
+
+        self._k = step.k
+        return call_observer_kernel(
+            coriolis_probe_kernel, step, step.terms, self.dt, np.zeros(1), np.zeros(1),
+            self._names, coriolis=self.form,
+        )  # fmt: skip
+
+    def compiled_spec(self):
+        return _CompiledSpec(
+            coriolis_probe_kernel, np.zeros(1), np.zeros(1), self._names, coriolis=self.form
+        )
+
+    def compiled_sync(self, st, out, k):
+        self._k = k

@@ -285,3 +285,59 @@ def test_kernel_exceptions_go_to_their_own_thread(planar_2r):
     assert got["raised"] == "raising_pd_kernel: step 5"
     assert np.array_equal(got["result"].q, want.q)
     assert sys.unraisablehook is before
+
+
+@pytest.mark.parametrize("integrator", ["implicit", "semi-implicit"])
+@pytest.mark.parametrize("noisy", [False, True])
+def test_a_transpose_component_gets_ct_dq_and_nan_and_c_dq_is_skipped(integrator, noisy):
+    """coriolis="transpose": row 1 is Cᵀq̇ (the same bits in both loops) and row 0 is
+    undefined (NaN in the Python loop, and in the compiled one where no reader needs C q̇);
+    "vectors": both rows. The compiled step skips C q̇ at a state where no reader needs it
+    (the implicit step uses the matrix; the semi-implicit step reads C q̇ at the true
+    state), and Cᵀq̇ and C q̇ are RobotArm.terms' at the state the observers see."""
+    from helpers import CoriolisProbe
+
+    from fjr_pin.loop import fast
+
+    arm = fp.RobotArm.from_name("panda")
+    plant = fp.FlexibleJointPlant(arm, fp.FlexibleJoints(3e3, 0.3))
+    sensors = fp.Sensors(noise={"q": 1e-4, "dq": 1e-3}, seed=2) if noisy else None
+    seen = []
+    real = fast.CompiledRun.__init__
+
+    def spy(self, *args, **kwargs):
+        real(self, *args, **kwargs)
+        seen.append((self.cdq_true, self.cdq_meas))
+
+    runs = {}
+    for form in ("transpose", "vectors"):
+        for compiled in (True, False):
+            probe = CoriolisProbe(1e-3, form)
+            ctl = fp.MotorPD(200.0, 20.0, fp.Sine(arm.home(), 0.3, 1.0))
+            fast.CompiledRun.__init__ = spy
+            try:
+                runs[form, compiled] = r = fp.simulate(
+                    plant, ctl, 0.05, 1e-3, q0=arm.home(), observers=[probe],
+                    integrator=integrator, sensors=sensors, compiled=compiled,
+                )  # fmt: skip
+            finally:
+                fast.CompiledRun.__init__ = real
+            assert r.meta["compiled"] == compiled
+    for form in ("transpose", "vectors"):
+        a, b = runs[form, True], runs[form, False]
+        assert np.array_equal(a["probe.ct"], b["probe.ct"])
+    assert np.all(np.isnan(runs["transpose", False]["probe.c"]))
+    r, v = runs["transpose", True], runs["vectors", True]
+    assert np.all(np.isfinite(r["probe.ct"]))
+    semi = integrator == "semi-implicit"
+    if semi and not noisy:  # the plant step's C q̇ at the true state, which it sees
+        assert np.array_equal(r["probe.c"], v["probe.c"])
+    else:
+        assert np.all(np.isnan(r["probe.c"]))
+    assert np.array_equal(v["probe.c"], runs["vectors", False]["probe.c"])
+    q, dq = (v["meas.q"], v["meas.dq"]) if noisy else (v.q, v.dq)
+    for k in (0, 17, len(v.t) - 1):
+        terms = arm.terms(q[k], dq[k])
+        assert np.array_equal(v["probe.ct"][k], terms.CT_dq)
+        assert np.array_equal(v["probe.c"][k], terms.C_dq)
+    assert seen == [(semi, False), (True, False) if not noisy else (semi, True)]

@@ -57,14 +57,14 @@ def test_kernel_joint_torque_reads_the_parts_split_gives(arm):
 
 @pytest.mark.parametrize("n", [1, 2, 7, 20])
 def test_implicit_buffer_layout_tiles_the_buffer(n):
-    """History flag, four n × n matrices, g_{n−1} and nine n-vectors: 1 + 4n² + 10n
-    floats, the parts one after another."""
+    """History flag, four n × n matrices, g_{n−1} and ten n-vectors (the tenth LuGre's
+    denominators): 1 + 4n² + 11n floats, the parts one after another."""
     o_M, o_C, o_g, o_Mt, o_A, o_vec, end = implicit_buffer_layout(n)
     assert (o_M, o_C - o_M, o_g - o_C, o_Mt - o_g, o_A - o_Mt, o_vec - o_A) == (
         1, n * n, n * n, n, n * n, n * n,
     )  # fmt: skip
-    assert end - o_vec == 9 * n
-    assert implicit_buffer_size(n) == end == 1 + 4 * n * n + 10 * n
+    assert end - o_vec == 10 * n
+    assert implicit_buffer_size(n) == end == 1 + 4 * n * n + 11 * n
 
 
 @pytest.mark.parametrize("n", [1, 3, 7, 20])

@@ -292,3 +292,31 @@ def test_coriolis_matrix_gives_the_mass_matrix_rate(label, build, rng):
         assert np.linalg.norm(C + C.T - M_dot) < 1e-7 * scale, label
         N = M_dot - 2 * C
         assert np.linalg.norm(N + N.T) < 1e-7 * scale, label
+
+
+@pytest.mark.parametrize("label, build", _arms(), ids=[a[0] for a in _arms()])
+def test_a_pass_without_c_dq_leaves_the_same_bits_of_everything_else(label, build, rng):
+    """``with_c=False`` (a step in which nothing reads C q̇) skips the accelerations and
+    forces: Cᵀq̇, g, M and the Coriolis matrix after it are the bits of the full pass,
+    and C q̇ is NaN (a reader that should not read it sees it)."""
+    from fjr_pin.model.kinetics import coriolis_gravity_into, mass_matrix_after
+
+    arm = build()
+    kin = ArmKinetics(arm.model)
+    n = arm.nv
+    for _ in range(20):
+        q, v = arm.random_configuration(rng), rng.normal(0, 1, n)
+        outs = []
+        for with_c in (True, False):
+            W = np.full_like(kin.work, 7.0)  # stale scratch, as in a running loop
+            WC = np.zeros_like(kin.matrix_work)
+            c, ct, g = np.empty(n), np.empty(n), np.empty(n)
+            M, C = np.empty((n, n), order="F"), np.empty((n, n), order="F")
+            coriolis_gravity_into(kin.table, kin.gravity, q, v, W, c, ct, g, with_c)
+            mass_matrix_after(kin.table, W, WC, M)
+            coriolis_matrix_after(kin.table, W, WC, C)
+            outs.append((c, ct, g, M, C))
+        (c1, *full), (c0, *lean) = outs
+        assert np.all(np.isnan(c0)) and np.all(np.isfinite(c1)), label
+        for a, b in zip(full, lean, strict=True):
+            assert np.array_equal(a, b), label

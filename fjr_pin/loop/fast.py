@@ -166,8 +166,10 @@ def cache_dir() -> Path:
     I_COL_MEAS,
     I_KIN,
     I_KINW,
+    I_CDQ_TRUE,
+    I_CDQ_MEAS,
     I_OBS,
-) = range(35)
+) = range(37)
 #: Per observer, 7 entries from I_OBS: par, par end, st, st end, out col, out end, comp col.
 OBS_STRIDE = 7
 #: Vectors of length n in block V, in this order.
@@ -199,7 +201,8 @@ OBS_STRIDE = 7
 ) = range(24)
 N_VECTORS = 24
 # V_C_DQ, V_CT_DQ (and their _MEAS pair) are adjacent: together the (2, n) array
-# [C q̇; Cᵀ q̇] of a component with coriolis="vectors" (fjr_pin.loop.protocols).
+# [C q̇; Cᵀ q̇] of a component with coriolis="vectors" or "transpose" (fjr_pin.loop.protocols;
+# C q̇ is computed, at the true / measured state, only when I[I_CDQ_TRUE] / I[I_CDQ_MEAS]).
 #: Recording columns: :class:`fjr_pin.loop.step.RecordingLayout` (REC_KEYS, then z, then observers).
 #: F[0] = dt, F[1] = max_velocity; blocks start at F_HEAD.
 F_HEAD = 2
@@ -423,8 +426,9 @@ def step_terms(F, I, sensed, M, C, Mm, Cm, c_true, c_meas):
     v0 = I[I_V] + V_C_DQ * n
     cv = F[v0 : v0 + 2 * n]
     coriolis_gravity_into(
-        T, g0, x[a_q : a_q + n], x[a_v : a_v + n], W, cv[:n], cv[n:], vec(F, I, V_G)
-    )
+        T, g0, x[a_q : a_q + n], x[a_v : a_v + n], W, cv[:n], cv[n:], vec(F, I, V_G),
+        I[I_CDQ_TRUE] != 0,
+    )  # fmt: skip
     mass_matrix_after(T, W, WC, M)
     if c_true is not None:
         coriolis_matrix_after(T, W, WC, C)
@@ -435,8 +439,9 @@ def step_terms(F, I, sensed, M, C, Mm, Cm, c_true, c_meas):
     m0 = I[I_V] + V_C_DQ_MEAS * n
     cm = F[m0 : m0 + 2 * n]
     coriolis_gravity_into(
-        T, g0, y[s_q : s_q + n], y[s_v : s_v + n], W, cm[:n], cm[n:], vec(F, I, V_G_MEAS)
-    )
+        T, g0, y[s_q : s_q + n], y[s_v : s_v + n], W, cm[:n], cm[n:], vec(F, I, V_G_MEAS),
+        I[I_CDQ_MEAS] != 0,
+    )  # fmt: skip
     mass_matrix_after(T, W, WC, Mm)
     if c_meas is not None:
         coriolis_matrix_after(T, W, WC, Cm)
@@ -855,7 +860,7 @@ def _step_kernel(ctl_fn, obs_fns, variant: KernelVariant, forms=None):
         raise TypeError(f"_step_kernel: variant must be a KernelVariant, got {variant!r}")
     names = [_importable(ctl_fn)] + [_importable(f) for f in obs_fns]
     forms = tuple(forms) if forms is not None else ("matrix",) * len(names)
-    arg = {"matrix": "Cm", "vectors": "Cvm"}
+    arg = {"matrix": "Cm", "vectors": "Cvm", "transpose": "Cvm"}
     key = "|".join(f"{m}.{n}:{f[0]}" for (m, n), f in zip(names, forms, strict=True))
     key += variant.key()
     digest = _sources_digest([m for m, _ in names])
@@ -951,6 +956,13 @@ class CompiledRun:
             width = output_width(o.outputs, self.n)
             self.out_cols.append((col, col + width))
             col += width
+        forms = [getattr(s, "coriolis", "matrix") for s in (ctl_spec, *obs_specs)]
+        #: C q̇ at the true state: for the semi-implicit plant step (the implicit one uses
+        #: the matrix, the symplectic one Cᵀq̇) or a "vectors" component without sensors;
+        #: at the measured state: for a "vectors" component with sensors.
+        vectors = "vectors" in forms
+        self.cdq_true = (not implicit and not self.symplectic) or (vectors and sensing is None)
+        self.cdq_meas = vectors and sensing is not None
         self.I = self._int_table(spec, ref, implicit)
         self.F = self._float_buffer(spec, size, ctl_spec, ref)
         self.V = self.F[slice(*self.blocks["V"])].reshape(N_VECTORS, self.n)
@@ -959,7 +971,6 @@ class CompiledRun:
         if flexible:
             self.V[V_K], self.V[V_B], self.V[V_D] = plant.K, plant.B, plant.D
         self.R = np.empty((spec.n_steps + 1, col))  # every entry is written by the loop
-        forms = [getattr(s, "coriolis", "matrix") for s in (ctl_spec, *obs_specs)]
         #: The Coriolis matrix at the measured state: only for a component that asks for
         #: it; at the true state: for integrator="implicit" (or that component without
         #: sensors). The kernel computes it (step_terms); everything else reads the O(n)
@@ -1011,6 +1022,7 @@ class CompiledRun:
         I[I_DRIFT_NN] = blocks["drift_nn"][0]
         I[I_IMPL] = blocks["impl"][0] if implicit else 0
         I[I_KIN], I[I_KINW] = blocks["kin"][0], blocks["kinw"][0]
+        I[I_CDQ_TRUE], I[I_CDQ_MEAS] = int(self.cdq_true), int(self.cdq_meas)
         if sensing is not None:
             I[I_SENS] = 1
             I[I_SPAR], I[I_SPAR_END] = blocks["spar"]

@@ -29,8 +29,13 @@ loop (:mod:`fjr_pin.loop.fast`) when it has a ``compiled_spec`` method that retu
 Coriolis matrix (``computeCoriolisMatrix``'s, to round-off, computed in the step by
 ``fjr_pin.model.kinetics.coriolis_matrix_after``: O(n²) entries to write per step); ``"vectors"`` the (2, n) array [C q̇; Cᵀ q̇] of the O(n) recursion of
 :mod:`fjr_pin.model.kinetics` (``ModelTerms.coriolis_vectors``), all a momentum-based
-observer needs. Every built-in component asks for ``"vectors"``; the loop computes the
-matrix only when a component of the run asks for it (issue 24).
+observer needs; ``"transpose"`` the same (2, n) array with only its row 1, Cᵀ q̇,
+computed for it (row 0 is undefined, a kernel must not read it: NaN in the Python loop
+and where the compiled step does not need C q̇ itself): what the Euler momentum observer, the DOB and RIC read, and the
+choice of a component that reads no Coriolis term (PD laws, friction observers). The
+loop computes the matrix only when a component of the run asks for it, and C q̇ only
+when the plant step (the semi-implicit one) or a ``"vectors"`` component reads it
+(issue 24: C q̇ is a sixth of the kinetics pass).
 
 ``u`` is the component's input at step k: for a controller the row k (or the only
 row) of its ``inputs`` table (e.g. [q_d, q̇_d, g(q_d)]), for an observer τ_m,prev;
@@ -84,9 +89,9 @@ class CompiledSpec(tuple):
     inputs : ndarray (rows, width) or None
         A controller's input table (row k is ``u`` at step k; one row: constant);
         None for an observer (``u`` = τ_m,prev).
-    coriolis : {"matrix", "vectors"}
-        What the kernel's ``C`` argument is (module doc): the n × n matrix, or
-        [C q̇; Cᵀ q̇] (2, n).
+    coriolis : {"matrix", "vectors", "transpose"}
+        What the kernel's ``C`` argument is (module doc): the n × n matrix,
+        [C q̇; Cᵀ q̇] (2, n), or [undefined; Cᵀ q̇] (2, n).
 
     It also unpacks as the former 4-tuples, ``kernel, par, st, ref`` (controller) or
     ``kernel, par, st, names`` (observer), for code written against them.
@@ -107,7 +112,7 @@ class CompiledSpec(tuple):
 
 
 #: The forms of the ``C`` argument of a compiled component (:class:`CompiledSpec`).
-CORIOLIS_FORMS = ("matrix", "vectors")
+CORIOLIS_FORMS = ("matrix", "vectors", "transpose")
 
 
 def as_float(a) -> np.ndarray:
@@ -149,6 +154,19 @@ def observer_outputs(names, out) -> dict[str, np.ndarray]:
     }
 
 
+def _coriolis_argument(terms: ModelTerms, coriolis: str) -> np.ndarray:
+    """The ``C`` argument of a kernel with this ``coriolis`` form (module doc), from
+    ``terms``: for ``"transpose"`` row 0 is NaN, so a kernel that reads C q̇ although
+    it declared ``"transpose"`` shows NaN in this loop (in the compiled one only where
+    the step does not compute C q̇ for the plant)."""
+    if coriolis == "matrix":
+        return terms.C
+    cv = terms.coriolis_vectors
+    if coriolis == "transpose":
+        cv[0] = np.nan
+    return cv
+
+
 def call_observer_kernel(
     kernel, step, terms, dt, par, st, names, *, dtheta=None, coriolis="matrix"
 ):
@@ -168,7 +186,7 @@ def call_observer_kernel(
         step.k,
         dt,
         terms.M,
-        terms.coriolis_vectors if coriolis == "vectors" else terms.C,
+        _coriolis_argument(terms, coriolis),
         terms.g,
         as_float(terms.q),
         as_float(terms.dq),

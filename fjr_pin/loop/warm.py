@@ -49,8 +49,10 @@ def _arrays():
 def kinetics_signature() -> tuple:
     """The kinetics kernel's argument types: the same from Python (``ArmKinetics.into``,
     contiguous arrays) and from the step kernel (``step_terms``: contiguous slices)."""
+    from numba import types
+
     f1, f2c, _, _ = _arrays()
-    return (f2c, *(f1,) * 7)
+    return (f2c, *(f1,) * 7, types.boolean)
 
 
 def gravity_signature() -> tuple:

@@ -159,7 +159,7 @@ class ArmKinetics:
 
     def into(self, q, v, c_dq, ct_dq, g) -> None:
         """C q̇, Cᵀq̇, g at (q, q̇) into the three n-vectors (float64, contiguous)."""
-        coriolis_gravity_into(self.table, self.gravity, q, v, self.work, c_dq, ct_dq, g)
+        coriolis_gravity_into(self.table, self.gravity, q, v, self.work, c_dq, ct_dq, g, True)
 
     def mass_matrix_after_into(self, M) -> None:
         """M(q) into M (n, n, Fortran-ordered float64, like Pinocchio's data.M) after
@@ -275,8 +275,9 @@ def _subspace_into(T, i, W, b):
 
 
 @njit(cache=True, inline="always")
-def _motion_into(T, i, vi, W, b, pb):
-    """S, v = v_parent + S q̇, v × S and a = a_parent + (v × S) q̇ of joint i's row."""
+def _motion_into(T, i, vi, W, b, pb, with_c):
+    """S, v = v_parent + S q̇, v × S and (``with_c``) a = a_parent + (v × S) q̇ of joint
+    i's row."""
     sl, sa = _subspace_into(T, i, W, b)
     S, V, X, A = b + _W_S, b + _W_V, b + _W_X, b + _W_A
     for k in range(6):
@@ -289,8 +290,9 @@ def _motion_into(T, i, vi, W, b, pb):
     W[X + 3] = oy * sa[2] - oz * sa[1]
     W[X + 4] = oz * sa[0] - ox * sa[2]
     W[X + 5] = ox * sa[1] - oy * sa[0]
-    for k in range(6):
-        W[A + k] = (W[pb + _W_A + k] if pb >= 0 else 0.0) + W[X + k] * vi
+    if with_c:
+        for k in range(6):
+            W[A + k] = (W[pb + _W_A + k] if pb >= 0 else 0.0) + W[X + k] * vi
 
 
 @njit(cache=True, inline="always")
@@ -345,8 +347,9 @@ def _add_mass_to_parent(W, b, pb):
 
 
 @njit(cache=True, inline="always")
-def _body_into(T, i, W, b):
-    """The body's centre, I_c in world axes, first moment, momentum I v, force I a + v ×* I v."""
+def _body_into(T, i, W, b, with_c):
+    """The body's centre, I_c in world axes, first moment, momentum I v and (``with_c``)
+    force I a + v ×* I v."""
     R, C, Ic = b + _W_R, b + _W_C, b + _W_I
     m = _mass_into(T, i, W, b)
     for r in range(3):  # I_c = R I_l Rᵀ, (R I_l) row r first
@@ -360,6 +363,8 @@ def _body_into(T, i, W, b):
             W[Ic + 3 * r + c] = a0 * W[R + 3 * c] + a1 * W[R + 3 * c + 1] + a2 * W[R + 3 * c + 2]
     H, F, V = b + _W_H, b + _W_F, b + _W_V
     _inertia_times_into(m, C, Ic, W, V, H)
+    if not with_c:
+        return
     _inertia_times_into(m, C, Ic, W, b + _W_A, F)
     ux, uy, uz, ox, oy, oz = W[V], W[V + 1], W[V + 2], W[V + 3], W[V + 4], W[V + 5]
     hx, hy, hz, nx, ny, nz = W[H], W[H + 1], W[H + 2], W[H + 3], W[H + 4], W[H + 5]
@@ -373,34 +378,45 @@ def _body_into(T, i, W, b):
 
 
 @njit(cache=True)
-def coriolis_gravity_into(T, g0, q, v, W, c_dq, ct_dq, g):
+def coriolis_gravity_into(T, g0, q, v, W, c_dq, ct_dq, g, with_c):
     """C q̇, Cᵀq̇ and g at (q, q̇) into c_dq, ct_dq, g [N·m] (module doc), O(n).
 
     T: the :class:`ArmKinetics` table (n, KIN_STRIDE); g0: gravity (3,) [m/s²]; W:
     ``kinetics_work_size(n)`` floats of scratch. Same C as Pinocchio's
     ``computeCoriolisMatrix`` (Ṁ = C + Cᵀ): ``C q̇`` and ``Cᵀ q̇`` of it to round-off.
+    ``with_c`` (bool; every caller passes it, so numba compiles one version) False:
+    C q̇ is not computed (c_dq is set to NaN; a quarter of the pass: the
+    accelerations and forces), for a step in which nothing reads it (e.g. the implicit
+    step, which uses the matrix, and observers that read Cᵀq̇ alone); Cᵀq̇, g and what
+    :func:`mass_matrix_after` and :func:`coriolis_matrix_after` read are the same bits.
     """
     n = q.shape[0]
     for i in range(n):  # root first: Pinocchio numbers a parent before its children
         b, par = _W_STRIDE * i, int(T[i, _K_PARENT])
         pb = _W_STRIDE * par if par >= 0 else -1
         _placement_into(T, i, q[i], W, b, pb)
-        _motion_into(T, i, v[i], W, b, pb)
-        _body_into(T, i, W, b)
+        _motion_into(T, i, v[i], W, b, pb, with_c)
+        _body_into(T, i, W, b, with_c)
     gx, gy, gz = g0[0], g0[1], g0[2]
     for i in range(n - 1, -1, -1):  # leaves first: subtree sums into the parent's row
         b, par = _W_STRIDE * i, int(T[i, _K_PARENT])
         s_ct, s_c = 0.0, 0.0
         for k in range(6):
             s_ct += W[b + _W_X + k] * W[b + _W_H + k]  # (v × S)·h
-            s_c += W[b + _W_S + k] * W[b + _W_F + k]
+        if with_c:
+            for k in range(6):
+                s_c += W[b + _W_S + k] * W[b + _W_F + k]
+        else:
+            s_c = np.nan
         ct_dq[i], c_dq[i] = s_ct, s_c
         g[i] = _gravity_of(W, b, gx, gy, gz)
         if par >= 0:
             pb = _W_STRIDE * par
             for k in range(6):
                 W[pb + _W_H + k] += W[b + _W_H + k]
-                W[pb + _W_F + k] += W[b + _W_F + k]
+            if with_c:
+                for k in range(6):
+                    W[pb + _W_F + k] += W[b + _W_F + k]
             _add_mass_to_parent(W, b, pb)
 
 
@@ -410,7 +426,7 @@ def terms_rows_into(T, g0, Q, V, W, WI, CC, G, MM):
     V (N, n): C q̇, Cᵀq̇ into CC[k, 0], CC[k, 1], g into G[k], M into MM[k] (N, n, n);
     the bits of ``RobotArm.terms`` row after row (e.g. over a recorded log)."""
     for k in range(Q.shape[0]):
-        coriolis_gravity_into(T, g0, Q[k], V[k], W, CC[k, 0], CC[k, 1], G[k])
+        coriolis_gravity_into(T, g0, Q[k], V[k], W, CC[k, 0], CC[k, 1], G[k], True)
         mass_matrix_after(T, W, WI, MM[k])
 
 
