@@ -293,3 +293,47 @@ def test_gains_given_as_text_are_refused(kp):
     """numpy would read "200" as 200.0; a gain typed as text is a mistake to report."""
     with pytest.raises(ParameterError, match=r"kp \[N\*m/rad\]: expected a number .* of type"):
         MotorPD(kp, 1.0, [0.1])
+
+
+def test_reference_tables_are_kept_per_task_and_equal_a_fresh_one(panda, panda_fjr):
+    """A second run with the same Sine / SmoothStep, dt, length and arm gets the kept
+    (read-only) table: the numbers a fresh computation gives; any change of the
+    trajectory's values, dt, length or feedforward computes a new one."""
+    from fjr_pin.control import controllers as cc
+
+    def pd(traj, kp=100.0):
+        c = fp.MotorPD(kp, 10.0, traj)
+        c._setup_gains(panda.nv)  # what reset() does first
+        return c
+
+    home = panda.home()
+    sine = fp.Sine(home, 0.2, 0.5, 0.3)
+    first = cc._reference_table(pd(kp=100.0, traj=sine), panda_fjr, 1e-3, 500, True)
+    again = cc._reference_table(
+        pd(kp=50.0, traj=fp.Sine(home.copy(), 0.2, 0.5, 0.3)), panda_fjr, 1e-3, 500, True
+    )
+    assert again is first and not first.flags.writeable
+    fresh = cc._new_reference_table(pd(kp=1.0, traj=sine), panda_fjr, 1e-3, 500, True, 7)
+    assert np.array_equal(first, fresh)
+    others = [
+        (fp.Sine(home, 0.2, 0.5, 0.30001), 1e-3, 500, True),
+        (sine, 2e-3, 500, True),
+        (sine, 1e-3, 499, True),
+        (sine, 1e-3, 500, False),
+    ]
+    for traj, dt, steps, grav in others:
+        t = cc._reference_table(pd(kp=100.0, traj=traj), panda_fjr, dt, steps, grav)
+        assert t is not first
+        assert np.array_equal(t, cc._new_reference_table(
+            pd(kp=100.0, traj=traj), panda_fjr, dt, steps, grav, 7))  # fmt: skip
+    step = fp.SmoothStep(home, home + 0.1, 0.2)
+    a = cc._reference_table(pd(kp=100.0, traj=step), panda_fjr, 1e-3, 300, True)
+    assert cc._reference_table(pd(kp=9.0, traj=step), panda_fjr, 1e-3, 300, True) is a
+    assert len(cc._TABLES[panda.kinetics]) <= cc._TABLES_PER_ARM
+
+    def wave(t):  # an arbitrary callable: never kept (it may change between runs)
+        return home + 0.1 * np.sin(t)
+
+    w1 = cc._reference_table(pd(kp=100.0, traj=wave), panda_fjr, 1e-3, 50, True)
+    w2 = cc._reference_table(pd(kp=100.0, traj=wave), panda_fjr, 1e-3, 50, True)
+    assert w1 is not w2 and np.array_equal(w1, w2)

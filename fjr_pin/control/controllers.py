@@ -12,6 +12,10 @@ Each law is written once, as a compiled kernel on float arrays (:func:`pd_law_in
 
 from __future__ import annotations
 
+import dataclasses
+import threading
+import weakref
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
@@ -269,18 +273,64 @@ def _f(a, n: int) -> np.ndarray:
     return np.ascontiguousarray(a)
 
 
+#: The last reference tables of Sine / SmoothStep references, per arm (kinetics) and
+#: value key: a campaign's runs, and a scenario's calibration and contact runs, share
+#: their task (1.5 ms of a 2 s panda run's 20 ms: g(q_d) on 2,001 rows and the sines).
+#: The tables are read-only; the loop copies them into its buffer.
+_TABLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_TABLES_PER_ARM = 4
+_TABLES_LOCK = threading.Lock()
+
+
+def _table_key(q_des, dt, n_steps, gravity, n):
+    """The value key of a reference table, or None when the reference is not a frozen
+    trajectory of :mod:`fjr_pin.control.trajectories` (an arbitrary callable may change)."""
+    from fjr_pin.control.trajectories import Sine, SmoothStep
+
+    if type(q_des) not in (Sine, SmoothStep):
+        return None
+    parts = []
+    for f in dataclasses.fields(q_des):
+        a = np.asarray(getattr(q_des, f.name), dtype=float)
+        parts += [f.name, a.shape, a.tobytes()]
+    return (type(q_des).__name__, float(dt), int(n_steps), bool(gravity), int(n), *parts)
+
+
 def _reference_table(ctl, plant, dt, n_steps, gravity):
     """[q_d, q̇_d, g(q_d)] per step, shape (n_steps + 1, 3n), or (1, 3n) if constant.
 
     A :class:`~fjr_pin.control.trajectories.Sine` is evaluated on the whole time axis at once
     (the same expression as per step); other callables once per step; g(q_d) by
     :func:`gravity_table` (only when ``gravity``), as the per-step path computes it.
+    The table of a Sine or SmoothStep is kept (read-only, the last few per arm) for the
+    next run with the same reference, dt, length and arm: the same numbers.
     """
-    from fjr_pin.control.trajectories import Sine
-
     n = ctl._kp.shape[0]
     if callable(ctl.q_des):
         ctl._ref(0.0, n)  # the shape check of the per-step path
+    key = _table_key(ctl.q_des, dt, n_steps, gravity, n)
+    kin = plant.arm.kinetics
+    if key is not None:
+        with _TABLES_LOCK:
+            kept = _TABLES.get(kin)
+            if kept is not None and key in kept:
+                kept.move_to_end(key)
+                return kept[key]
+    table = _new_reference_table(ctl, plant, dt, n_steps, gravity, n)
+    if key is not None:
+        table.flags.writeable = False
+        with _TABLES_LOCK:
+            kept = _TABLES.setdefault(kin, OrderedDict())
+            kept[key] = table
+            while len(kept) > _TABLES_PER_ARM:
+                kept.popitem(last=False)
+    return table
+
+
+def _new_reference_table(ctl, plant, dt, n_steps, gravity, n):
+    """The table of :func:`_reference_table`, computed."""
+    from fjr_pin.control.trajectories import Sine
+
     if not callable(ctl.q_des):
         qd = ctl._qd_const[None, :]
         dqd = np.zeros((1, n))
