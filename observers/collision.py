@@ -537,16 +537,25 @@ def contact_joints(over, r, baseline=None, lower=None) -> np.ndarray:
     over = np.asarray(over, dtype=bool)
     if over.shape[0] == 0:
         return np.zeros(0, dtype=np.int64)
+    peak, shaped = contact_change(r, baseline)
+    keep = over.any(axis=0) & shaped
+    if lower is not None:
+        keep &= peak > CHANGE_SHARE * np.asarray(lower, dtype=float)
+    return np.flatnonzero(keep)
+
+
+def contact_change(r, baseline=None) -> tuple[np.ndarray, np.ndarray]:
+    """The threshold-free part of :func:`contact_joints` over an onset window (rows x
+    joints, at least one row): (peak change |r − baseline| per joint, and whether that
+    change is large or steady enough). A caller that tests one window at many threshold
+    levels (``sims.campaigns.residual_statistics``) computes it once."""
     r = np.asarray(r, dtype=float)
     if baseline is not None:
         r = r - np.asarray(baseline, dtype=float)
     peak = np.abs(r).max(axis=0)
     large = peak >= ISOLATION_RATIO * peak.max()
     steady = np.abs(r.mean(axis=0)) >= CONSISTENCY * peak
-    keep = over.any(axis=0) & (large | steady)
-    if lower is not None:
-        keep &= peak > CHANGE_SHARE * np.asarray(lower, dtype=float)
-    return np.flatnonzero(keep)
+    return peak, large | steady
 
 
 #: Two contacts separated by less than this [s] (from one's release to the next's

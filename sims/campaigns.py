@@ -100,9 +100,10 @@ from fjr_pin.physics.friction import LuGre
 from observers import FirstOrderFrictionObserver, MomentumObserver, joint_links
 from observers._kernels import KERNEL_MODULES
 from observers.collision import (
+    CHANGE_SHARE,
     MERGE_S,
     ONSET_WINDOW,
-    contact_joints,
+    contact_change,
     onset_end,
     pre_event_baseline,
 )
@@ -591,26 +592,23 @@ def residual_statistics(
     delay = np.full(len(scales), np.nan)
     iso = np.full(len(scales), -1, dtype=np.int64)
     first, last = _first_alarms(post[None, :] > scales[:, None], hold)
-    windows = {}  # (k0, k1) -> onset window rows: one per distinct first alarm
+    windows = {}  # (k0, k1) -> the onset window's scale-free part: one per first alarm
     bases = {}  # k0 -> the residual's pre-alarm baseline
     for i in np.flatnonzero(first >= 0):
         k0, k1 = int(first[i]), int(last[i])
         delay[i] = t[k_on + k0] - onset_s
-        # isolation from the alarm's onset window (observers.collision.onset_end),
-        # not its whole span: a release transient must not move it (issue 21)
-        seg = slice(k_on + k0, k_on + k1 + 1)
         if (k0, k1) not in windows:
-            windows[k0, k1] = onset_end(t[seg], r[seg], ONSET_WINDOW)
-        e = windows[k0, k1]
-        # in contact: over the lower level (ISOLATION_LOWER x the threshold), and moved
-        # from the pre-alarm baseline (observers.collision.contact_joints)
+            windows[k0, k1] = _onset_window(t, r, A_post, k_on, k0, k1, bases)
+        window = windows[k0, k1]
+        if window is None:  # an empty onset window: no joint
+            continue
+        # in contact (observers.collision.contact_joints at this scale): over the lower
+        # level (ISOLATION_LOWER x the threshold) at some sample of the onset window,
+        # and moved from the pre-alarm baseline by more than CHANGE_SHARE x that level
+        a_max, peak, shaped = window
         lower = ISOLATION_LOWER * scales[i] * thresholds
-        if k0 not in bases:
-            bases[k0] = pre_event_baseline(t, r, k_on + k0)
-        base = bases[k0]
-        joints = contact_joints(
-            A_post[k0 : k0 + e] > ISOLATION_LOWER * scales[i], r[seg][:e], base, lower
-        )
+        keep = (a_max > ISOLATION_LOWER * scales[i]) & shaped & (peak > CHANGE_SHARE * lower)
+        joints = np.flatnonzero(keep)
         iso[i] = int(joints.max()) if joints.size else -1
     return {
         "peak_before": float(pre.max()) if len(pre) else 0.0,
@@ -619,6 +617,25 @@ def residual_statistics(
         "delay_s": delay.tolist(),
         "isolated_joint": iso.tolist(),
     }
+
+
+def _onset_window(t, r, A_post, k_on: int, k0: int, k1: int, bases: dict):
+    """The threshold-free part of an alarm's isolation, for every scale whose first alarm
+    spans samples k0..k1 after the onset: (max over the onset window of A = |r|/c per
+    joint, the change's peak and shape of :func:`observers.collision.contact_change`), or
+    None for an empty window. The onset window (:func:`observers.collision.onset_end`),
+    not the alarm's whole span: a release transient must not move the isolation (issue
+    21); the baseline (:func:`observers.collision.pre_event_baseline`) once per k0."""
+    seg = slice(k_on + k0, k_on + k1 + 1)
+    e = onset_end(t[seg], r[seg], ONSET_WINDOW)
+    if e <= 0:
+        return None
+    if k0 not in bases:
+        bases[k0] = pre_event_baseline(t, r, k_on + k0)
+    peak, shaped = contact_change(r[seg][:e], bases[k0])
+    # "some sample over the level" is "the window's max over it" (fmax: NaN-blind, as a
+    # comparison per sample is)
+    return np.fmax.reduce(A_post[k0 : k0 + e], axis=0), peak, shaped
 
 
 def ideal_residual(tau_ext: np.ndarray, gain: float, dt: float) -> np.ndarray:

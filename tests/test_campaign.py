@@ -459,3 +459,51 @@ def test_contacts_under_the_noise_floor_are_counted_apart():
     assert m["isolation_accuracy"] == pytest.approx(1 / 3)
     assert m["isolable_share"] == pytest.approx(2 / 3)
     assert m["isolation_accuracy_isolable"] == pytest.approx(1 / 2)
+
+
+def _isolation_per_scale_reference(r, c, t, onset_s, scales, first, last):
+    """The isolation of residual_statistics written per scale with
+    observers.collision.contact_joints (its form before the threshold-free part was
+    shared between the scales of one window)."""
+    from observers.collision import contact_joints, onset_end, pre_event_baseline
+
+    A_post = (np.abs(r) / c)[int(np.searchsorted(t, onset_s - 1e-12)) :]
+    k_on = int(np.searchsorted(t, onset_s - 1e-12))
+    iso = []
+    for i, s in enumerate(scales):
+        if first[i] < 0:
+            iso.append(-1)
+            continue
+        seg = slice(k_on + first[i], k_on + last[i] + 1)
+        e = onset_end(t[seg], r[seg], C.ONSET_WINDOW)
+        base = pre_event_baseline(t, r, k_on + first[i])
+        joints = contact_joints(
+            A_post[first[i] : first[i] + e] > C.ISOLATION_LOWER * s, r[seg][:e], base,
+            C.ISOLATION_LOWER * s * c,
+        )  # fmt: skip
+        iso.append(int(joints.max()) if joints.size else -1)
+    return iso
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_isolation_shared_between_scales_equals_contact_joints_per_scale(seed):
+    """residual_statistics tests each first alarm's onset window once and every scale
+    on it: the isolated joints are those of contact_joints run scale by scale."""
+    rng = np.random.default_rng(100 + seed)
+    dt, n, N = 1e-3, 5, 900
+    t = np.arange(N) * dt
+    r = 0.2 * rng.standard_normal((N, n)) + 0.05 * rng.standard_normal(n)
+    on = int(rng.integers(300, 600))
+    push = rng.uniform(0.5, 4.0) * rng.uniform(-1.0, 1.0, n) * (rng.random(n) < 0.7)
+    r[on : on + 150] += np.linspace(0, 1, 150)[:, None] * push
+    c = rng.uniform(0.2, 0.6, n)
+    onset = t[on] - float(rng.uniform(0.0, 0.02))
+    stats = C.residual_statistics(r, c, t, onset)
+    scales = np.asarray(C.THRESHOLD_SCALES)
+    k_on = int(np.searchsorted(t, onset - 1e-12))
+    u = (np.abs(r) / c).max(axis=1)[k_on:]
+    hold = max(1, int(round(C.ALARM_HOLD_S / dt)))
+    first, last = C._first_alarms(u[None, :] > scales[:, None], hold)
+    ref = _isolation_per_scale_reference(r, c, t, onset, scales, first, last)
+    assert stats["isolated_joint"] == ref
+    assert len(set(ref) - {-1}) >= 1  # the case isolates something
