@@ -67,7 +67,7 @@ from fjr_pin.control.controllers import (
     motor_pd_kernel,
 )
 from fjr_pin.errors import ParameterError
-from fjr_pin.loop.protocols import CompiledSpec, StepData, as_float
+from fjr_pin.loop.protocols import CompiledSpec, StepData, as_float, coriolis_argument
 from fjr_pin.validation import joint_vector
 
 __all__ = [
@@ -150,8 +150,9 @@ def torque_loop_gains(B, K, dt: float, speedup: float = 3.0, zeta: float = 0.7):
 
 
 @njit(cache=True)
-def residual_into(dt, M, C, g, dq, tau_j, kd, st, a):
-    """The momentum residual r (euler form, joint torque) in st[a:], in place.
+def residual_into(dt, M, Cv, g, dq, tau_j, kd, st, a):
+    """The momentum residual r (euler form, joint torque) in st[a:], in place; Cv[1] is
+    Cᵀq̇ (the ``coriolis="transpose"`` argument of the compiled-component protocol).
 
     st[a:] = [has previous, p̂ (n), r (n), Cᵀq̇_{k−1} (n), g_{k−1} (n), τ_J,k−1 (n)];
     p̂_k = p̂_{k−1} + dt (Cᵀq̇ − g + τ_J + r)_{k−1}, r_k = K_d (M q̇ − p̂)_k."""
@@ -167,10 +168,7 @@ def residual_into(dt, M, C, g, dq, tau_j, kd, st, a):
         else:
             st[ph + i] = p
     for i in range(n):
-        s = 0.0
-        for j in range(n):
-            s += C[j, i] * dq[j]
-        st[dr + i] = s
+        st[dr + i] = Cv[1, i]
         st[gp + i] = g[i]
         st[tp + i] = tau_j[i] if tau_j.shape[0] == n else 0.0
     st[a] = 1.0
@@ -182,7 +180,8 @@ def reaction_kernel(k, dt, M, C, g, q, dq, theta, dtheta, tau_j, ref, par, st, t
 
     par = [nominal par (3n + 3), nominal code, strategy code, then the vectors
     contact, collision, K_d (residual), K_p, K_d (hold), gain, K, K_T, K_S, D_v];
-    st = [nominal st (n), residual (1 + 5n), flags (4), θ_d (n)].
+    st = [nominal st (n), residual (1 + 5n), flags (4), θ_d (n)]. C is the
+    ``coriolis="transpose"`` argument (row 1 Cᵀq̇; the nominal laws read no C).
     """
     n = tau_c.shape[0]
     a = 3 * n + 3
@@ -337,7 +336,8 @@ class Reaction:
         run, m = self._run, step.meas
         n = run["n"]
         tau = np.empty(n)
-        reaction_kernel(step.k, step.dt, step.terms.M, step.terms.C, step.terms.g,
+        reaction_kernel(step.k, step.dt, step.terms.M, coriolis_argument(step.terms, "transpose"),
+                        step.terms.g,
                         as_float(m.q), as_float(m.dq), as_float(m.theta), as_float(m.dtheta),
                         as_float(m.tau_j), self._ref_row(step.t, n), run["par"], run["st"], tau)  # fmt: skip
         return tau
@@ -356,7 +356,8 @@ class Reaction:
         """The :class:`~fjr_pin.loop.protocols.CompiledSpec`; after reset()."""
         nom = self.nominal.compiled_spec(plant, dt, n_steps)
         run = self._run
-        return CompiledSpec(reaction_kernel, run["par"], run["st"].copy(), ("tau_c",), nom.inputs)
+        return CompiledSpec(reaction_kernel, run["par"], run["st"].copy(), ("tau_c",), nom.inputs,
+                            coriolis="transpose")  # fmt: skip
 
     def compiled_sync(self, st: np.ndarray) -> None:
         """Take back the kernel's final state (the compiled loop calls it)."""

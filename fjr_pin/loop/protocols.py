@@ -154,7 +154,7 @@ def observer_outputs(names, out) -> dict[str, np.ndarray]:
     }
 
 
-def _coriolis_argument(terms: ModelTerms, coriolis: str) -> np.ndarray:
+def coriolis_argument(terms: ModelTerms, coriolis: str) -> np.ndarray:
     """The ``C`` argument of a kernel with this ``coriolis`` form (module doc), from
     ``terms``: for ``"transpose"`` row 0 is NaN, so a kernel that reads C q̇ although
     it declared ``"transpose"`` shows NaN in this loop (in the compiled one only where
@@ -186,7 +186,7 @@ def call_observer_kernel(
         step.k,
         dt,
         terms.M,
-        _coriolis_argument(terms, coriolis),
+        coriolis_argument(terms, coriolis),
         terms.g,
         as_float(terms.q),
         as_float(terms.dq),
