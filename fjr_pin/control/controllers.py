@@ -149,7 +149,9 @@ class JointPDGravity(_PD):
         par = np.concatenate(
             [self._kp, self._kd, np.ones(n), [0.0, float(self.gravity_compensation), 0.0]]
         )
-        return CompiledSpec(joint_pd_kernel, par, np.zeros(n), ("tau_c",), ref, coriolis="transpose")
+        return CompiledSpec(
+            joint_pd_kernel, par, np.zeros(n), ("tau_c",), ref, coriolis="transpose"
+        )
 
 
 @dataclass(repr=False)
@@ -262,7 +264,9 @@ class MotorPD(_PD):
         par = np.concatenate(
             [self._kp, self._kd, _f(self._K, n), [1.0, 0.0, float(FEEDFORWARD[self.feedforward])]]
         )
-        return CompiledSpec(motor_pd_kernel, par, np.zeros(n), ("tau_c",), ref, coriolis="transpose")
+        return CompiledSpec(
+            motor_pd_kernel, par, np.zeros(n), ("tau_c",), ref, coriolis="transpose"
+        )
 
 
 def _f(a, n: int) -> np.ndarray:

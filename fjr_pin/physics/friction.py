@@ -187,7 +187,9 @@ def lugre_linearize(v, z, h, sigma0, sigma1, sigma2, fc, fs, vs):
 
     F1 = (σ0 h + σ1)/d + σ2 >= 0,  F0 = (σ0 + σ1/h) z/d − σ1 z/h.
     """
-    return lugre_linearize_at(lugre_denominator(v, h, sigma0, fc, fs, vs), z, h, sigma0, sigma1, sigma2)
+    return lugre_linearize_at(
+        lugre_denominator(v, h, sigma0, fc, fs, vs), z, h, sigma0, sigma1, sigma2
+    )
 
 
 @register_jitable
