@@ -330,6 +330,9 @@ def test_reference_tables_are_kept_per_task_and_equal_a_fresh_one(panda, panda_f
     a = cc._reference_table(pd(kp=100.0, traj=step), panda_fjr, 1e-3, 300, True)
     assert cc._reference_table(pd(kp=9.0, traj=step), panda_fjr, 1e-3, 300, True) is a
     assert len(cc._TABLES[panda.kinetics]) <= cc._TABLES_PER_ARM
+    steps = cc._TABLE_MAX_BYTES // (3 * 7 * 8)  # one row more than the largest kept
+    big = [cc._reference_table(pd(traj=sine), panda_fjr, 1e-3, steps, True) for _ in range(2)]
+    assert big[0] is not big[1] and big[0].flags.writeable
 
     def wave(t):  # an arbitrary callable: never kept (it may change between runs)
         return home + 0.1 * np.sin(t)

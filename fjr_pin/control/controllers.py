@@ -283,6 +283,9 @@ def _f(a, n: int) -> np.ndarray:
 #: The tables are read-only; the loop copies them into its buffer.
 _TABLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _TABLES_PER_ARM = 4
+#: Larger tables are not kept (a 20 s panda run's is 3.4 MB; a long run divides the
+#: table's cost by its many steps anyway).
+_TABLE_MAX_BYTES = 4 * 2**20
 _TABLES_LOCK = threading.Lock()
 
 
@@ -321,7 +324,7 @@ def _reference_table(ctl, plant, dt, n_steps, gravity):
                 kept.move_to_end(key)
                 return kept[key]
     table = _new_reference_table(ctl, plant, dt, n_steps, gravity, n)
-    if key is not None:
+    if key is not None and table.nbytes <= _TABLE_MAX_BYTES:
         table.flags.writeable = False
         with _TABLES_LOCK:
             kept = _TABLES.setdefault(kin, OrderedDict())
