@@ -1179,8 +1179,7 @@ class CompiledRun:
 
     def _check_addresses(self, data, P, where: str) -> None:
         """Refuse to go on if data (or its M, C) is not the one the kernel reads."""
-        now = [int(a.ctypes.data) for a in (data.M, data.C)]
-        if now != P[:P_F].tolist()[: P_C + 1]:
+        if data.M.ctypes.data != P[P_M] or data.C.ctypes.data != P[P_C]:
             raise RuntimeError(
                 f"compiled loop: the M/C/g buffers of arm.data were reallocated during the "
                 f"run (by {where}), so the compiled step would read freed memory. A load "
@@ -1578,15 +1577,17 @@ class CompiledLoads:
             if not need[k]:
                 return
             t = k * dt
+            ran = False  # a load's joint_torque(arm, q, t): user code with the arm
             for load, kind, (a, b), t0, t1 in python:
                 if not (t0 <= t < t1):
                     LF[a:b] = 0.0
-                elif kind == LOAD_POINT_WRENCH:
+                elif kind == LOAD_POINT_WRENCH:  # a force(t) callable: t alone
                     LF[a:b] = load.wrench(t)
                 else:
                     LF[a:b] = load.joint_torque(arm, q, t)
-            # user code ran: the kernel must not read a buffer it replaced
-            check(f"a load's joint_torque (t = {t:.4f} s)")
+                    ran = True
+            if ran:  # the kernel must not read a buffer it replaced
+                check(f"a load's joint_torque (t = {t:.4f} s)")
 
         return (pre if python else None), need
 
