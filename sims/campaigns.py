@@ -370,12 +370,8 @@ def _load(setting: dict):
         return None
     t0, d, rise = setting["onset_s"], setting["duration_s"], setting["rise_s"]
     F = np.asarray(setting["force"], dtype=float)
-    if setting["profile"] == "ramp":
-
-        def force(t, F=F, t0=t0, rise=rise):
-            return F * min(1.0, (t - t0) / rise)
-
-        return fp.PointForce(setting["link"], force, setting["point"], t0, t0 + d)
+    if setting["profile"] == "ramp":  # F · min(1, (t − t0)/rise): compiled (rise=)
+        return fp.PointForce(setting["link"], F, setting["point"], t0, t0 + d, rise=rise)
     ramp = rise if setting["profile"] == "impact" else 0.0  # impact: a raised-cosine pulse
     return fp.PointForce(setting["link"], F, setting["point"], t0, t0 + d, ramp=ramp)
 

@@ -242,3 +242,39 @@ def test_a_load_that_reallocates_arm_data_jacobians_cannot_disturb_the_run(panda
     assert moved.meta["compiled"] is True
     assert np.abs(moved.tau_ext).max() > 0.1  # the point load acted
     _assert_equal(moved, plain)
+
+
+def test_a_linear_rise_is_compiled_and_is_the_callable_it_replaces(panda):
+    """PointForce(rise=): F · min(1, (t − t0)/rise) in the window, as the callable
+    ``lambda t: F * min(1, (t - t0)/rise)`` gives it (bit for bit) — but as a constant
+    load of the compiled loads kernel (no Python per step); both loops agree."""
+    from fjr_pin.loop import fast
+
+    F, P, t0, t1, rise = np.array([3.0, -20.0, 8.0]), (0.0, 0.01, 0.05), 0.02, 0.09, 0.03
+    lin = fp.PointForce("panda_link5", F, P, t0, t1, rise=rise)
+    closure = fp.PointForce(
+        "panda_link5", lambda t: F * min(1.0, (t - t0) / rise), P, t0, t1
+    )  # fmt: skip
+    kind, _, _ = fast._load_parameters(lin, panda)
+    assert kind == fast.LOAD_POINT  # a constant load: the compiled kernel alone
+    assert fast._load_parameters(closure, panda)[0] == fast.LOAD_POINT_WRENCH
+    for t in (0.0, t0, t0 + 0.01, t0 + rise, 0.08, t1):
+        assert np.array_equal(lin.wrench(t), closure.wrench(t))
+    assert lin.scale(t0 + rise / 3) == pytest.approx(1 / 3)
+    runs = {}
+    for name, load in (("lin", lin), ("closure", closure)):
+        for compiled in (True, False):
+            runs[name, compiled] = _run(panda, compiled, [load], t_final=0.12)
+    for key in ("tau_ext", "q", "dq"):
+        ref = runs["lin", True].signals[key]
+        for other in (("lin", False), ("closure", True), ("closure", False)):
+            np.testing.assert_array_equal(runs[other].signals[key], ref, err_msg=f"{key} {other}")
+    assert np.abs(runs["lin", True].tau_ext).max() > 1.0
+
+
+@pytest.mark.parametrize("rise", [-0.1, float("nan"), "fast"])
+def test_a_bad_rise_is_refused(rise):
+    from fjr_pin.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=r"PointForce.rise \[s\]: expected a finite number"):
+        fp.PointForce("panda_link5", (1.0, 0, 0), rise=rise)

@@ -84,10 +84,10 @@ from fjr_pin.physics.implicit import implicit_buffer_size, implicit_flexible_ste
 from fjr_pin.physics.loads import (
     JointTorque,
     PointForce,
+    load_scale,
     point_jacobian,
     point_jacobian_into,
     scaled_wrench_into,
-    window_scale,
     wrench_torque_into,
 )
 from fjr_pin.physics.plant import (
@@ -1373,7 +1373,7 @@ def _entry_point(kernel):
 # step kernel; it sums τ_ext = Σ Jᵀ [F; moment] (PointForce) + τ (JointTorque) in the
 # loads' order, with the point Jacobian from the kinetics' placements at the true q (no
 # Pinocchio call: fjr_pin.model.kinetics.jacobian_sources_into on the run's kinetics
-# table), by the kernels the loads' own methods call (PointJacobian.at; window_scale,
+# table), by the kernels the loads' own methods call (PointJacobian.at; load_scale,
 # point_jacobian_into, wrench_torque_into), so both loops give the same bits. A load
 # with a Python callable (a force of t, a torque of t, a user's own load type or a
 # subclass) is evaluated in Python on its steps, before the step as the Python loop
@@ -1439,13 +1439,13 @@ def step_loads(k, p, l):
     for j in range(L[L_COUNT]):
         kind, a = L[L_HEAD + LOAD_STRIDE * j], L[L_HEAD + LOAD_STRIDE * j + 1]
         if kind == LOAD_POINT or kind == LOAD_POINT_WRENCH:
-            if kind == LOAD_POINT:  # [t_start, t_end, ramp, F (3), moment (3), point, support]
-                s = window_scale(t, LF[a], LF[a + 1], LF[a + 2])
-                scaled_wrench_into(s, LF[a + 3 : a + 6], LF[a + 6 : a + 9], w)
+            if kind == LOAD_POINT:  # [t0, t1, ramp, rise, F (3), moment (3), point, support]
+                s = load_scale(t, LF[a], LF[a + 1], LF[a + 2], LF[a + 3])
+                scaled_wrench_into(s, LF[a + 4 : a + 7], LF[a + 7 : a + 10], w)
                 if s == 0.0:
                     for i in range(6):
                         w[i] = 0.0
-                a += 9
+                a += 10
             else:  # [wrench (6, written by the driver), point, support]
                 for i in range(6):
                     w[i] = LF[a + i]
@@ -1623,7 +1623,7 @@ def _load_parameters(load, arm, n_steps=0):
         tail = np.concatenate([jac.point, jac.support])
         if load.constant:
             moment = np.zeros(3) if load.moment is None else load.moment
-            head = [load.t_start, load.t_end, load.ramp]
+            head = [load.t_start, load.t_end, load.ramp, load.rise]
             par = np.concatenate([head, np.asarray(load.force, float).ravel(), np.ravel(moment)])
             return LOAD_POINT, np.concatenate([par, tail]).astype(float), jac.joint
         return LOAD_POINT_WRENCH, np.concatenate([np.zeros(6), tail]), jac.joint

@@ -46,6 +46,21 @@ def window_scale(t, t_start, t_end, ramp):
 
 
 @njit(cache=True)
+def rise_scale(t, t_start, rise):
+    """A linear rise's factor at time t [s]: min(1, (t − t_start)/rise), 1 for rise <= 0
+    (a PointForce's ``rise``, on top of its window factor :func:`window_scale`)."""
+    if rise <= 0.0:
+        return 1.0
+    return min(1.0, (t - t_start) / rise)
+
+
+@njit(cache=True)
+def load_scale(t, t_start, t_end, ramp, rise):
+    """A PointForce's factor at t: :func:`window_scale` × :func:`rise_scale`."""
+    return window_scale(t, t_start, t_end, ramp) * rise_scale(t, t_start, rise)
+
+
+@njit(cache=True)
 def wrench_torque_into(Jp, wrench, out):
     """τ = Jpᵀ [F; moment] [N·m] for the 6×nv point Jacobian Jp, in place (zero for a
     zero wrench)."""
@@ -155,6 +170,11 @@ class PointForce:
         0 is a step.
     name : str
         Label in results and playback.
+    rise : float
+        A linear rise from zero to the full force over the first ``rise`` seconds of the
+        window, then held (a push that builds up) [s]; 0: none. It multiplies the
+        window's factor. Compiled like a constant force, where a ``force(t)`` callable
+        for the same shape runs its window in Python.
     """
 
     link: str
@@ -165,6 +185,7 @@ class PointForce:
     moment: Any = None
     ramp: float = 0.0
     name: str = "contact"
+    rise: float = 0.0
 
     def __post_init__(self):
         _window_check(self.t_start, self.t_end, f"PointForce on {self.link!r}")
@@ -178,14 +199,17 @@ class PointForce:
             )
         if self.moment is not None and not callable(self.moment):
             _fixed_vector(self.moment, ((3,),), "PointForce.moment", "N*m", "3 numbers")
-        try:
-            ramp = float(self.ramp)
-        except (TypeError, ValueError):
-            ramp = float("nan")
-        if not np.isfinite(ramp) or ramp < 0:
-            raise ParameterError(
-                f"PointForce.ramp [s]: expected a finite number >= 0, got {self.ramp!r}."
-            )
+        for key in ("ramp", "rise"):
+            value = getattr(self, key)
+            try:
+                number = float(value)
+            except (TypeError, ValueError):
+                number = float("nan")
+            if not np.isfinite(number) or number < 0:
+                raise ParameterError(
+                    f"PointForce.{key} [s]: expected a finite number >= 0, got {value!r}. "
+                    f"Fix: e.g. {key}=0.05 (0 for none)."
+                )
 
     def check(self, arm: RobotArm) -> None:
         """Raise if the link does not exist on ``arm``."""
@@ -195,11 +219,14 @@ class PointForce:
             )
 
     def scale(self, t: float) -> float:
-        """Window factor in [0, 1] at time t (with the cosine ramps;
-        :func:`fjr_pin.physics.loads.window_scale`)."""
+        """Window factor in [0, 1] at time t (with the cosine ramps and the linear rise;
+        :func:`fjr_pin.physics.loads.load_scale`)."""
         return float(
-            window_scale(float(t), float(self.t_start), float(self.t_end), float(self.ramp))
-        )
+            load_scale(
+                float(t), float(self.t_start), float(self.t_end), float(self.ramp),
+                float(self.rise),
+            )
+        )  # fmt: skip
 
     def wrench(self, t: float) -> np.ndarray:
         """[F; moment] in world axes at time t [N, N·m] (zero outside the window)."""
