@@ -9,6 +9,8 @@ gives.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -156,3 +158,24 @@ def test_sweep_input_checks(tmp_path):
     with pytest.raises(ParameterError, match="must be a folder"):
         fp.sweep(abs, [{"x": 1}], store=tmp_path / "f")
     assert len(fp.sweep(abs, [], workers=2)) == 0
+
+
+def test_workers_start_without_distributeds_malloc_trim_threshold(two_workers):
+    """fp.cluster's workers keep glibc's adaptive mmap threshold: distributed's default
+    MALLOC_TRIM_THRESHOLD_=65536 made every array over 64 KiB a fresh zero-filled mapping
+    (a campaign run 37 instead of 27 ms of CPU); its one-thread BLAS/OpenMP settings stay,
+    and a threshold a user configured is kept."""
+    import dask
+
+    from fjr_pin.studies.cluster import DISTRIBUTED_TRIM_DEFAULT, worker_environ
+
+    env = two_workers.run(
+        lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS")}
+    )
+    assert len(env) == 2
+    expected = os.environ.get("MALLOC_TRIM_THRESHOLD_")  # inherited from here, if set
+    for got in env.values():
+        assert got["MALLOC_TRIM_THRESHOLD_"] == expected != str(DISTRIBUTED_TRIM_DEFAULT)
+        assert got["OMP_NUM_THREADS"] == "1"
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 4096}):
+        assert worker_environ()["MALLOC_TRIM_THRESHOLD_"] == 4096

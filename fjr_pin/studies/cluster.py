@@ -73,18 +73,41 @@ def connect(workers: int | None = None, scheduler: str | None = None):
                 "`dask scheduler` there and `dask worker ADDRESS` processes, or leave "
                 "scheduler out to run on this machine."
             ) from None
+    import dask
+
     n = _check_workers(workers)
-    local = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        scheduler_port=0,
-        dashboard_address="127.0.0.1:0",
-        worker_dashboard_address=None,
-        silence_logs=logging.ERROR,
-    )
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ()}):
+        local = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            scheduler_port=0,
+            dashboard_address="127.0.0.1:0",
+            worker_dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
     return Client(local, set_as_default=False)
+
+
+#: distributed's default ``MALLOC_TRIM_THRESHOLD_`` for the worker processes it spawns.
+DISTRIBUTED_TRIM_DEFAULT = 65536
+
+
+def worker_environ() -> dict:
+    """The environment a LocalCluster of :func:`cluster` sets in its worker processes:
+    distributed's ``distributed.nanny.pre-spawn-environ`` (one BLAS/OpenMP thread each)
+    without its default ``MALLOC_TRIM_THRESHOLD_=65536``. Setting that variable at all
+    turns off glibc's adaptive mmap threshold, so every array over 64 KiB is mapped and
+    zero-filled afresh: a collision campaign's run took 37 instead of 27 ms of CPU in a
+    worker (and in a plain process with the variable set). A value other than
+    distributed's default — your own configuration — is kept."""
+    import dask
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
+    if str(env.get("MALLOC_TRIM_THRESHOLD_")) == str(DISTRIBUTED_TRIM_DEFAULT):
+        del env["MALLOC_TRIM_THRESHOLD_"]
+    return env
 
 
 def _worker_pids(local) -> list[int]:
