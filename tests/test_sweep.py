@@ -179,3 +179,26 @@ def test_workers_start_without_distributeds_malloc_trim_threshold(two_workers):
         assert got["OMP_NUM_THREADS"] == "1"
     with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 4096}):
         assert worker_environ()["MALLOC_TRIM_THRESHOLD_"] == 4096
+
+
+def test_points_travel_in_chunks_and_a_bad_point_fails_alone(two_workers):
+    """A sweep's points go to the workers in chunks (fewer tasks for the scheduler); a
+    chunk whose result cannot come back is run again point by point, so only the point
+    whose result cannot travel is an error row, its chunk-mates are computed."""
+    from fjr_pin.studies import sweep as S
+
+    points = fp.grid(x=[float(i) for i in range(40)])
+    assert S._chunk_size(len(points), 2) > 1
+
+    def fn(x):
+        class Stuck:  # a result that cannot be sent back
+            def __reduce__(self):
+                raise TypeError("this result cannot travel")
+
+        return {"y": x * x, "extra": Stuck() if x == 7.0 else 0.0}
+
+    table = fp.sweep(fn, points, progress=False, errors="record")
+    bad = table["x"] == 7.0
+    assert (table.loc[bad, "status"] == "error").all() and bad.sum() == 1
+    assert (table.loc[~bad, "status"] == "ok").all()
+    np.testing.assert_array_equal(table.loc[~bad, "y"], table.loc[~bad, "x"] ** 2)

@@ -304,6 +304,26 @@ def _remote_point(blob: bytes, digest: str, point: dict):
     return _run_point(_load_fn(blob, digest), point)
 
 
+def _remote_points(blob: bytes, digest: str, points: list) -> list:
+    """:func:`_run_point` of each point of a chunk, in order (one Dask task)."""
+    fn = _load_fn(blob, digest)
+    return [_run_point(fn, p) for p in points]
+
+
+#: Points per Dask task: up to this many, so that a sweep has about
+#: :data:`CHUNKS_PER_WORKER` tasks per worker at least (the scheduler's and this
+#: process's ~5 ms per task shared the two cores with the workers: a 1,000-run campaign
+#: spent ~5 s of CPU on its 1,000 tasks). A chunk whose task fails (a worker died, a
+#: result that cannot travel) is run again point by point, so one bad point never
+#: takes its chunk-mates with it.
+CHUNK_MAX = 8
+CHUNKS_PER_WORKER = 8
+
+
+def _chunk_size(n_points: int, n_workers: int) -> int:
+    return max(1, min(CHUNK_MAX, n_points // (CHUNKS_PER_WORKER * max(1, n_workers))))
+
+
 # ---------------------------------------------------------------------- sweep
 def sweep(
     fn: Callable[..., Any],
@@ -563,19 +583,44 @@ def _run_on(client, fn, todo, take) -> int:
     blob = cloudpickle.dumps(fn)
     digest = hashlib.sha256(blob).hexdigest()
     [blob_future] = client.scatter([blob], broadcast=True, hash=False)
-    futures = {}
-    for key, p in todo:
-        fut = client.submit(_remote_point, blob_future, digest, p, key=f"fjr-{key}-{digest[:8]}")
-        futures[fut] = (key, p)
     try:
-        for fut in as_completed(futures, loop=client.loop):
-            key, p = futures.pop(fut)
+        n_workers = len(client.scheduler_info().get("workers", {}))
+    except Exception:  # an unusual scheduler: one point per task, as before
+        n_workers = 0
+    size = _chunk_size(len(todo), n_workers) if n_workers else 1
+    futures = {}
+
+    def submit(chunk):
+        (k0, _), tag = chunk[0], f"{digest[:8]}-{len(chunk)}"
+        if len(chunk) == 1:
+            fut = client.submit(
+                _remote_point, blob_future, digest, chunk[0][1], key=f"fjr-{k0}-{tag}"
+            )
+        else:
+            points = [p for _, p in chunk]
+            fut = client.submit(_remote_points, blob_future, digest, points, key=f"fjr-{k0}-{tag}")
+        futures[fut] = chunk
+
+    for i in range(0, len(todo), size):
+        submit(todo[i : i + size])
+    try:
+        done = as_completed(list(futures), loop=client.loop)
+        for fut in done:
+            chunk = futures.pop(fut)
             try:
-                item = fut.result()
+                items = fut.result()
+                items = [items] if len(chunk) == 1 else items
             except Exception as exc:  # e.g. a worker that died, a result that cannot travel
-                item = ("error", (type(exc).__name__, str(exc)), exc)
+                if len(chunk) > 1:  # again point by point: only the bad point fails
+                    fut.release()
+                    for one in chunk:
+                        submit([one])
+                        done.add(list(futures)[-1])
+                    continue
+                items = [("error", (type(exc).__name__, str(exc)), exc)]
             fut.release()
-            take(key, p, *item)
+            for (key, p), item in zip(chunk, items, strict=True):
+                take(key, p, *item)
     finally:
         if futures:
             client.cancel(list(futures), force=True)
