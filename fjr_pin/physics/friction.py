@@ -275,6 +275,16 @@ FRICTION_CUSTOM = -1
 
 
 @register_jitable
+def _lugre_linearize_joint(table, i, v, z, h, dens):
+    """(F0, F1) of joint i's LuGre row of ``table`` at (v, z); its denominator d is left
+    in dens[i] (when dens is not None) for :func:`friction_advance_into` of the step."""
+    d = lugre_denominator(v, h, table[0, i], table[3, i], table[4, i], table[5, i])
+    if dens is not None:
+        dens[i] = d
+    return lugre_linearize_at(d, z, h, table[0, i], table[1, i], table[2, i])
+
+
+@register_jitable
 def friction_linearize_into(kind, table, v, z, h, f0, f1, curves=True, dens=None):
     """Write F0, F1 of the step (see ``linearize``) per joint into f0, f1 [N·m, N·m·s/rad].
 
@@ -287,10 +297,7 @@ def friction_linearize_into(kind, table, v, z, h, f0, f1, curves=True, dens=None
     n = v.shape[0]
     for i in range(n):
         if kind == FRICTION_LUGRE:
-            d = lugre_denominator(v[i], h, table[0, i], table[3, i], table[4, i], table[5, i])
-            if dens is not None:
-                dens[i] = d
-            a, b = lugre_linearize_at(d, z[i], h, table[0, i], table[1, i], table[2, i])
+            a, b = _lugre_linearize_joint(table, i, v[i], z[i], h, dens)
         elif curves is not None and kind == FRICTION_CURVE:
             a, b = stribeck_linearize(
                 v[i], table[0, i], table[1, i], table[2, i], table[3, i], table[4, i], table[5, i]
@@ -348,10 +355,7 @@ def friction_solve_joint(kind, table, i, m, r, v, z, h, dens=None):
         v_new = (r - h * mag * sgn) / (m + h * fv)
         return v_new, mag * sgn + fv * v_new
     if kind == FRICTION_LUGRE:
-        d = lugre_denominator(v, h, table[0, i], table[3, i], table[4, i], table[5, i])
-        if dens is not None:
-            dens[i] = d  # for friction_advance_into of the same step
-        f0, f1 = lugre_linearize_at(d, z, h, table[0, i], table[1, i], table[2, i])
+        f0, f1 = _lugre_linearize_joint(table, i, v, z, h, dens)
     elif kind == FRICTION_CURVE:
         f0, f1 = stribeck_linearize(
             v, table[0, i], table[1, i], table[2, i], table[3, i], table[4, i], table[5, i]
