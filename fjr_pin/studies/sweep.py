@@ -568,12 +568,14 @@ def _workers_lost_since(client, since: float) -> int:
 
 
 def _run_on(client, fn, todo, take) -> int:
-    """Submit every point to the cluster, ``take`` each as it finishes; cancel on exit.
+    """Submit every point to the cluster (in chunks of :func:`_chunk_size` points a
+    task), ``take`` each as its chunk finishes; cancel on exit.
 
     A worker that dies mid-run (killed, out of memory) is removed by the scheduler,
-    which reruns its points on the others (up to distributed's ``allowed-failures``
-    times, then the point is an error row); each point is taken once, when its
-    future completes. Returns how many workers were lost (:func:`_workers_lost_since`).
+    which reruns its tasks on the others (up to distributed's ``allowed-failures``
+    times); a chunk that still fails is run again point by point, and a single point
+    that fails is an error row. Each point is taken once. Returns how many workers were
+    lost (:func:`_workers_lost_since`).
     """
     import cloudpickle
     from distributed import as_completed
