@@ -295,11 +295,15 @@ def test_a_transpose_component_gets_ct_dq_and_nan_and_c_dq_is_skipped(integrator
     "vectors": both rows. The compiled step skips C q̇ at a state where no reader needs it
     (the implicit step uses the matrix; the semi-implicit step reads C q̇ at the true
     state), and Cᵀq̇ and C q̇ are RobotArm.terms' at the state the observers see."""
+    _check_coriolis_forms(fp.RobotArm.from_name("panda"), integrator, noisy)
+
+
+def _check_coriolis_forms(arm, integrator, noisy):
+    """The assertions of the test above on one arm (a probe of each form, both loops)."""
     from helpers import CoriolisProbe
 
     from fjr_pin.loop import fast
 
-    arm = fp.RobotArm.from_name("panda")
     plant = fp.FlexibleJointPlant(arm, fp.FlexibleJoints(3e3, 0.3))
     sensors = fp.Sensors(noise={"q": 1e-4, "dq": 1e-3}, seed=2) if noisy else None
     seen = []
@@ -341,3 +345,18 @@ def test_a_transpose_component_gets_ct_dq_and_nan_and_c_dq_is_skipped(integrator
         assert np.array_equal(v["probe.ct"][k], terms.CT_dq)
         assert np.array_equal(v["probe.c"][k], terms.C_dq)
     assert seen == [(semi, False), (True, False) if not noisy else (semi, True)]
+
+
+def _form_arms():
+    from test_kinetics import _mixed_urdf
+
+    arms = [(name, lambda name=name: fp.RobotArm.from_name(name)) for name in fp.available_robots()]
+    return arms + [("mixed joint types", lambda: fp.RobotArm.from_urdf(_mixed_urdf()))]
+
+
+@pytest.mark.parametrize("label, build", _form_arms(), ids=[a[0] for a in _form_arms()])
+def test_the_coriolis_forms_on_every_arm(label, build):
+    """The same on every arm of available_robots() and a URDF with every joint type, in
+    the collision setting's combination (implicit step, sensors: both kinetics passes
+    without C q̇ for "transpose")."""
+    _check_coriolis_forms(build(), "implicit", True)
