@@ -24,6 +24,46 @@ def _plt():
     return plt
 
 
+#: A line of more samples than 4 × this is drawn from the minimum and the maximum of each
+#: of this many consecutive chunks of it (:func:`thin`): ~2 points per pixel of a 9-inch
+#: figure at 110 dpi, the same picture as every sample.
+THIN_BUCKETS = 1000
+
+
+def thin(t, y, xlim=None, buckets: int = THIN_BUCKETS) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) reduced to what a line plot of them shows: the samples inside ``xlim``
+    (and one either side), and for more than 4 × ``buckets`` of them, the first and last
+    sample and each chunk's minimum and maximum, in time order — so every peak, step and
+    spike of the line stays where it was (a NaN, a gap in the line, is a minimum and is
+    kept). Only the picture is thinned: the results and their files keep every sample.
+    """
+    t, y = np.asarray(t), np.asarray(y)
+    if t.ndim != 1 or t.shape != y.shape or t.size < 3 or np.any(np.diff(t) < 0):
+        return t, y  # not a line over a sorted axis (a parametric curve, a scatter)
+    if xlim is not None:
+        lo, hi = np.searchsorted(t, xlim[0]), np.searchsorted(t, xlim[1], side="right")
+        t, y = t[max(lo - 1, 0) : hi + 1], y[max(lo - 1, 0) : hi + 1]
+    n = t.size
+    if n <= 4 * buckets:
+        return t, y
+    m = n // buckets  # samples per chunk (the last chunk takes the rest)
+    body = y[: m * buckets].reshape(buckets, m)
+    start = np.arange(buckets) * m
+    keep = [[0, n - 1], start + body.argmin(axis=1), start + body.argmax(axis=1)]
+    rest = y[m * buckets :]
+    if rest.size:
+        keep += [[m * buckets + int(rest.argmin()), m * buckets + int(rest.argmax())]]
+    idx = np.unique(np.concatenate(keep))
+    return t[idx], y[idx]
+
+
+def _line(ax, t, y, *fmt, xlim=None, log=False, **kw):
+    """``ax.plot`` (``ax.semilogy`` with ``log``) of the :func:`thin` of (t, y) — of
+    every sample when the line has markers."""
+    tt, yy = (t, y) if kw.get("marker") else thin(t, y, xlim)
+    return (ax.semilogy if log else ax.plot)(tt, yy, *fmt, **kw)
+
+
 def _grid(n: int, plt, title: str):
     cols = 1 if n <= 4 else 2
     rows = int(np.ceil(n / cols))
@@ -128,9 +168,10 @@ def joint_errors(
         err = (res.q - qd) * scale
         for i, ax in enumerate(axes):
             if log:
-                ax.semilogy(res.t, np.maximum(np.abs(err[:, i]), 1e-9 * scale), label=label, lw=1.3)
+                y = np.maximum(np.abs(err[:, i]), 1e-9 * scale)
+                _line(ax, res.t, y, xlim=xlim, log=True, label=label, lw=1.3)
             else:
-                ax.plot(res.t, err[:, i], label=label, lw=1.3)
+                _line(ax, res.t, err[:, i], xlim=xlim, label=label, lw=1.3)
     for j, (label, level) in enumerate((hlines or {}).items()):
         for i, ax in enumerate(axes):
             kw = dict(color="0.25", ls=[":", "--", "-."][j % 3], lw=1.0)
@@ -181,15 +222,18 @@ def estimate_vs_truth(
                 and j == 0
                 or (truth_key is not None and truth_key != pairs[0][1])
             ):
-                ax.plot(
+                _line(
+                    ax,
                     result.t,
                     result[truth_key][:, i],
+                    xlim=xlim,
                     color="k",
                     lw=2.2,
                     alpha=0.35,
                     label=(truth_label or f"truth ({truth_key})") if i == 0 else None,
                 )
-            ax.plot(result.t, est[:, i], styles[j % 4], lw=1.2, label=label if i == 0 else None)
+            _line(ax, result.t, est[:, i], styles[j % 4], xlim=xlim, lw=1.2,
+                  label=label if i == 0 else None)  # fmt: skip
     for i, ax in enumerate(axes):
         if window is not None:
             ax.axvspan(*window, color="tab:orange", alpha=0.12, lw=0)
@@ -224,7 +268,8 @@ def residuals(
     thr = None if thresholds is None else np.broadcast_to(np.asarray(thresholds, float), (n,))
     for i, ax in enumerate(axes):
         if truth_key is not None and truth_key in result:
-            ax.plot(
+            _line(
+                ax,
                 result.t,
                 result[truth_key][:, i],
                 color="k",
@@ -233,9 +278,10 @@ def residuals(
                 label="true τ_ext" if i == 0 else None,
             )
         if compare is not None:
-            ax.plot(result.t, np.asarray(compare[0])[:, i], color="tab:orange", lw=0.9, alpha=0.8,
-                    label=compare[1] if i == 0 else None)  # fmt: skip
-        ax.plot(result.t, r[:, i], color="tab:blue", lw=1.2, label="residual r" if i == 0 else None)
+            _line(ax, result.t, np.asarray(compare[0])[:, i], color="tab:orange", lw=0.9,
+                  alpha=0.8, label=compare[1] if i == 0 else None)  # fmt: skip
+        _line(ax, result.t, r[:, i], color="tab:blue", lw=1.2,
+              label="residual r" if i == 0 else None)  # fmt: skip
         if thr is not None:
             ax.axhline(
                 thr[i], color="tab:red", ls="--", lw=0.9, label="threshold" if i == 0 else None
@@ -289,7 +335,7 @@ def series(
             kw.update(ls="none", marker="o")
         if len(curve) > 3 and curve[3]:
             kw.update(curve[3])
-        ax.plot(x, y, label=label, **kw)
+        _line(ax, x, y, label=label, **kw)
     if logx:
         ax.set_xscale("log")
     if logy:
@@ -331,7 +377,7 @@ def panels(
             kw = {"lw": 1.2}
             if len(curve) > 3 and curve[3]:
                 kw.update(curve[3])
-            ax.plot(x, y, label=label, **kw)
+            _line(ax, x, y, xlim=xlim, label=label, **kw)
         if logy:
             ax.set_yscale("log")
         if xlim is not None and not logy and not sharey:
