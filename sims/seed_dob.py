@@ -3,7 +3,9 @@
 A rigid planar 2R arm in a vertical plane (the report's point masses, DESIGN.md),
 LuGre friction in every joint, joint PD with exact gravity compensation (Kp = 50,
 Kd = 5) from q0 = (0.7854, −π/2) to q_d = (0.2, 0) rad, 20 s at 1 ms; once with the
-PD alone and once with a model-based disturbance observer (report eqs. 1-8) in
+PD alone (with the DOB only estimating, ``mode="estimate"``: it applies nothing, so
+the arm moves exactly as under the PD alone, and its d̂ shows the friction that holds
+the stuck arm) and once with a model-based disturbance observer (report eqs. 1-8) in
 momentum form on the link side, so no acceleration is needed (on another
 robot, ``--robot``, q0 and q_d default to its home pose and home + 0.3 rad, and the
 other defaults are derived from it, see :func:`defaults`):
@@ -226,18 +228,29 @@ def _params(arm, q0, qd, c: dict) -> dict:
 
 
 def _simulate(arm, q0, qd, c: dict, progress: bool) -> dict:
-    """The PD + g run and the PD + g + DOB run."""
+    """The PD + g run and the PD + g + DOB run.
+
+    The PD + g run carries the same DOB in ``mode="estimate"``: it estimates (recorded
+    as ``dob.d_hat``, what holds the stuck arm) and applies nothing, so the arm moves
+    bit for bit as under the PD alone, and the two runs differ only in whether d̂ is
+    applied. (Both runs then have the same compiled kernels: a cold first run compiles
+    them once.)
+    """
     friction = LuGre(**{k: c[k] for k in ("sigma0", "sigma1", "sigma2", "fc", "fs", "vs")})
     plant = fp.RigidPlant(arm, friction)
     kp, kd, scale, dt = c["kp"], c["kd"], c["mass_scale"], c["dt"]
     ctl = fp.JointPDGravity(kp, kd, qd) if scale == 1.0 else _NominalGravityPD(kp, kd, qd, scale)
-    dob = DisturbanceObserver(dt, LowPassFilter(c["dob_tau"], dt, arm.nv), mass_scale=scale)
-    return {
-        "without_dob": fp.simulate(plant, ctl, c["t_final"], dt, q0=q0, progress=progress),
-        "with_dob": fp.simulate(
-            plant, ctl, c["t_final"], dt, q0=q0, observers=[dob], progress=progress
-        ),
-    }
+
+    def dob(mode):
+        q_filter = LowPassFilter(c["dob_tau"], dt, arm.nv)
+        return DisturbanceObserver(dt, q_filter, mass_scale=scale, mode=mode)
+
+    def run(mode):
+        return fp.simulate(
+            plant, ctl, c["t_final"], dt, q0=q0, observers=[dob(mode)], progress=progress
+        )
+
+    return {"without_dob": run("estimate"), "with_dob": run("compensate")}
 
 
 def _metrics(arm, qd, c: dict, results: dict) -> tuple[dict, np.ndarray]:

@@ -57,6 +57,25 @@ def test_seed_dob_sticks_without_and_converges_with_the_dob(seed_dob):
     d = seed_dob.results["with_dob"]
     # the DOB estimated the friction from q, q̇ and τ alone (at rest: τ_f held)
     np.testing.assert_allclose(d["dob.d_hat"][-1], d.tau_f[-1], atol=1e-3)
+    # and, applying nothing in the PD + g run, the static friction that holds it stuck
+    np.testing.assert_allclose(w["dob.d_hat"][-1], w.tau_f[-1], atol=1e-3)
+
+
+def test_seed_dobs_pd_run_is_the_pd_alone_bit_for_bit():
+    """The PD + g run carries the DOB in mode="estimate" (it applies nothing): its
+    motion equals a run of the PD alone, bit for bit."""
+    import fjr_pin as fp
+    from fjr_pin.physics.friction import LuGre
+
+    out = sims.run("seed-dob", t_final=0.5)
+    p = out.params
+    plant = fp.RigidPlant(out.arm, LuGre(**p["lugre"]))
+    ctl = fp.JointPDGravity(p["kp"], p["kd"], p["q_des"])
+    alone = fp.simulate(plant, ctl, p["t_final"], p["dt"], q0=p["q0"])
+    w = out.results["without_dob"]
+    assert "dob.d_hat" in w and "dob.tau_comp" not in w
+    for key in ("q", "dq", "tau_m", "tau_c", "tau_f", "z"):
+        np.testing.assert_array_equal(getattr(w, key), getattr(alone, key), err_msg=key)
 
 
 def test_seed_dob_on_the_panda_picks_its_own_start_and_target():
