@@ -111,8 +111,12 @@ def kernel_split() -> dict[str, float]:
 
     def entry_point(kernel):
         fn = real(kernel)
+        # the step's kernels (fast.StepKernels: terms, front, tail; one before them)
+        # add up into step_kernel
         name = "loads_kernel" if kernel is fast.step_loads else "step_kernel"
-        spent[name] = [0.0, 0]
+        terms = (getattr(fast, "terms_kernel", None), getattr(fast, "terms_matrix_kernel", None))
+        if name not in spent or name == "loads_kernel" or kernel in terms:
+            spent[name] = [0.0, 0]  # a new run: the last one (the contact run's) counts
 
         def timed(*args):
             t0 = CLOCK()

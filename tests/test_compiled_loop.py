@@ -238,7 +238,7 @@ def test_an_exception_in_a_kernel_is_raised_as_in_the_python_loop(planar_2r, mon
 
     monkeypatch.setattr(fast, "COMPILED_DRIVER", driver == "compiled")
     calls, real = [], fast.drive_steps
-    monkeypatch.setattr(fast, "drive_steps", lambda *a: calls.append(a[2:4]) or real(*a))
+    monkeypatch.setattr(fast, "drive_steps", lambda *a: calls.append(a[4:6]) or real(*a))
     import sys
 
     plant, hook = fp.RigidPlant(planar_2r), sys.unraisablehook

@@ -459,8 +459,10 @@ arm = fp.RobotArm.from_name("planar_2r")
 plant = fp.FlexibleJointPlant(arm, fp.FlexibleJoints(2e3, 0.05))
 res = fp.simulate(plant, fp.MotorPD(50.0, 5.0, [0.3, -0.2]), 0.02)
 assert res.meta["compiled"]
-stats = {t: d.stats for t, d in fast._KERNEL_CACHE.items()}
-print(json.dumps({t: [sum(s.cache_hits.values()), sum(s.cache_misses.values())] for t, s in stats.items()}))
+def counts(d):
+    return [sum(d.stats.cache_hits.values()), sum(d.stats.cache_misses.values())]
+print(json.dumps({t: {"front": counts(k.front), "tail": counts(k.tail), "terms": counts(k.terms)}
+                  for t, k in fast._KERNEL_CACHE.items()}))
 """
 
 
@@ -481,9 +483,11 @@ def test_a_cold_run_compiles_once_and_a_warm_run_loads_the_cache(tmp_path):
             (json.loads(out.strip().splitlines()[-1]), sorted((tmp_path / "fjr").iterdir()))
         )
     (cold, cold_files), (warm, warm_files) = runs
-    assert list(cold) == list(warm) and len(cold) == 1  # one step kernel, the same key
-    ((cold_hits, cold_misses),) = cold.values()
-    ((warm_hits, warm_misses),) = warm.values()
-    assert cold_misses >= 1 and cold_hits == 0
-    assert warm_misses == 0 and warm_hits >= 1
+    assert list(cold) == list(warm) and len(cold) == 1  # one step, the same key
+    ((cold,), (warm,)) = cold.values(), warm.values()
+    assert cold["front"][1] == 1 and cold["front"][0] == 0  # compiled here
+    assert cold["terms"][1] == 1 and cold["terms"][0] == 0
+    assert sum(cold["tail"]) == 1  # compiled here, or loaded from a child's compile
+    for kernel in ("front", "tail", "terms"):
+        assert warm[kernel] == [1, 0], kernel  # loaded, never compiled
     assert warm_files == cold_files

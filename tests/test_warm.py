@@ -1,10 +1,11 @@
 """A cold first run compiles on two cores (fjr_pin.loop.warm, issue 24's cold start).
 
-The child compiles the kinetics kernel while this process compiles the plant step; that
-only pays if both compile exactly what the step kernel later asks numba for (else the
-step compiles them again, correct but slow), and the child must never outlive its
-parent. Both are checked here; that the results do not depend on it is
-test_fast_path's cold/warm test and the compiled-vs-Python tests, which run with it.
+A forked child compiles the run's tail kernel (the plant step) while this process
+compiles the kinetics, the terms and the components; that only pays if the child
+compiles exactly what the run later asks numba for (else it is compiled again, correct
+but slow), and the child must never outlive its parent. Both are checked here; that
+the results do not depend on it is test_fast_path's cold/warm test and the
+compiled-vs-Python tests, which run with it.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 
 import numpy as np
 import pytest
@@ -87,14 +87,16 @@ PROBE = textwrap.dedent(
         (fp.FlexibleJointPlant(arm, fp.FlexibleJoints(2e3, 0.05)),
          fp.MotorPD(50.0, 5.0, [0.3, -0.2]), "implicit", fp.Sensors(noise={"q": 1e-5}, seed=1)),
     ]
-    expected, used = [], []
+    same, tails = [], []
     for plant, ctl, integrator, sensors in runs:
         spec = run_spec(plant, ctl, 0.01, 1e-3, integrator=integrator, sensors=sensors)
-        expected.append(str(warm.step_tail_signature(fast.KernelVariant.of_spec(spec))))
+        tail = fast._tail_kernel(fast.KernelVariant.of_spec(spec))
         res = fp.simulate(plant, ctl, 0.01, integrator=integrator, sensors=sensors)
         assert res.meta["compiled"]
+        (kernels,) = [k for k in fast._KERNEL_CACHE.values() if k.tail is tail]
+        tails.append(list(map(str, tail.signatures)))
     print(json.dumps({
-        "tail": sorted(map(str, fast.step_tail.signatures)), "expected_tail": sorted(expected),
+        "tails": tails, "expected_tail": str(warm.step_signature()),
         "kinetics": list(map(str, kinetics.coriolis_gravity_into.signatures)),
         "expected_kinetics": [str(warm.kinetics_signature())],
         "matrix": list(map(str, kinetics.coriolis_matrix_after.signatures)),
@@ -109,10 +111,12 @@ PROBE = textwrap.dedent(
 
 @pytest.mark.slow
 def test_the_signatures_warm_compiles_are_the_ones_the_step_kernel_asks_for(tmp_path):
-    """With empty caches and the parallel compile off, the step kernels of a rigid
-    Coulomb run and a flexible, implicit, sensed run ask numba for exactly the
-    step_tail, kinetics and Coriolis-matrix signatures that fjr_pin.loop.warm compiles
-    ahead (a mismatch would compile them twice)."""
+    """With empty caches and the parallel compile off, a rigid Coulomb run and a
+    flexible, implicit, sensed run use the tail kernel that fjr_pin.loop.warm hands its
+    child (of the spec's KernelVariant, before any buffer exists), for the one
+    signature the child compiles, and ask numba for exactly the kinetics, mass-matrix
+    and Coriolis-matrix signatures that warm checks and compiles ahead (a mismatch would
+    compile them twice)."""
     env = dict(
         os.environ, FJR_PIN_CACHE_DIR=str(tmp_path / "fjr"), NUMBA_CACHE_DIR=str(tmp_path / "nb"),
         FJR_PIN_PARALLEL_COMPILE="0",
@@ -123,11 +127,47 @@ def test_the_signatures_warm_compiles_are_the_ones_the_step_kernel_asks_for(tmp_
     import json
 
     got = json.loads(out.strip().splitlines()[-1])
-    assert got["tail"] == got["expected_tail"]
+    assert got["tails"] == [[got["expected_tail"]]] * 2
     assert got["kinetics"] == got["expected_kinetics"]
     assert got["matrix"] == got["expected_matrix"]
     assert got["gravity"] == got["expected_gravity"]  # the motor PD's g(q_d)
     assert got["mass"] == got["expected_matrix"]  # M: the same argument types
+
+
+CHILD_COMPILES = textwrap.dedent(
+    """
+    import json, fjr_pin as fp
+    from fjr_pin.loop import fast, warm
+    arm = fp.RobotArm.from_name("planar_2r")
+    res = fp.simulate(fp.RigidPlant(arm), fp.JointPDGravity(50.0, 5.0, [0.3, -0.2]), 0.01)
+    assert res.meta["compiled"]
+    (kernels,) = fast._KERNEL_CACHE.values()
+    def counts(d):
+        return [sum(d.stats.cache_hits.values()), sum(d.stats.cache_misses.values())]
+    print(json.dumps({"tail": counts(kernels.tail), "front": counts(kernels.front),
+                      "pending": len(warm._PENDING)}))
+    """
+)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="the parallel compile needs two cores")
+def test_a_cold_run_loads_the_tail_its_child_compiled(tmp_path):
+    """With empty caches and two cores, the run's tail kernel is compiled by the child
+    and only loaded here (a cache hit, no compile), the front is compiled here, and no
+    child is left pending after the run."""
+    env = dict(
+        os.environ, FJR_PIN_CACHE_DIR=str(tmp_path / "fjr"), NUMBA_CACHE_DIR=str(tmp_path / "nb"),
+        FJR_PIN_PARALLEL_COMPILE="1",
+    )  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", CHILD_COMPILES], env=env, capture_output=True, text=True,
+        check=True,
+    ).stdout  # fmt: skip
+    import json
+
+    got = json.loads(out.strip().splitlines()[-1])
+    assert got == {"tail": [1, 0], "front": [0, 1], "pending": 0}
 
 
 def test_is_cold_sees_compiled_and_cached_kernels():
@@ -139,39 +179,85 @@ def test_is_cold_sees_compiled_and_cached_kernels():
     assert warm.is_cold(kinetics.coriolis_gravity_into, warm.matrix_signature())  # never asked
 
 
-def test_the_child_exits_when_its_parent_closes_the_pipe(tmp_path, monkeypatch):
-    """The lifeline: the child's stdin is the parent's pipe; closed, it exits at once
-    (before its compile, into an empty cache, can finish)."""
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "nb"))
-    child = warm._spawn(["kinetics"])
-    assert child is not None
+def _tail_job() -> str:
+    """The child's job of compiling a (fresh) tail kernel: ~5 s into an empty cache."""
+    arm = fp.RobotArm.from_name("planar_2r")
+    spec = run_spec(fp.RigidPlant(arm), fp.JointPDGravity(50.0, 5.0, [0.3, -0.2]), 0.01, 1e-3)
+    tail = fast._tail_kernel(fast.KernelVariant.of_spec(spec))
+    return f"tail={tail.py_func.__module__}={tail.py_func.__code__.co_filename}"
+
+
+LIFELINE = textwrap.dedent(
+    """
+    import sys, time
+    from fjr_pin.loop import warm
+    sys.path.insert(0, sys.argv[2])
+    from test_warm import _tail_job
+    child = warm._spawn([_tail_job()], fork=sys.argv[1] == "fork")
     time.sleep(0.5)
+    running = child.poll() is None
     child.stdin.close()
-    assert child.wait(timeout=30) == 3
+    print(running, child.wait(timeout=30), flush=True)
+    """
+)
+
+
+@pytest.mark.parametrize("fork", [True, False], ids=["forked", "spawned"])
+def test_the_child_exits_when_its_parent_closes_the_pipe(tmp_path, fork):
+    """The lifeline: the child's pipe from the parent (stdin of a spawned child);
+    closed, it exits at once (before its compile, into an empty cache, can finish).
+    In a fresh process: numba reads NUMBA_CACHE_DIR when it is imported."""
+    if fork and not hasattr(os, "fork"):
+        pytest.skip("no fork on this platform")
+    env = dict(
+        os.environ, NUMBA_CACHE_DIR=str(tmp_path / "nb"), FJR_PIN_CACHE_DIR=str(tmp_path / "fjr")
+    )
+    here = os.path.dirname(os.path.abspath(__file__))
+    out = subprocess.run(
+        [sys.executable, "-c", LIFELINE, "fork" if fork else "spawn", here], env=env,
+        capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    assert out.split() == ["True", "3"]  # compiling when the pipe closed; then gone
+
+
+def test_a_bad_job_fails_the_child():
+    child = warm._spawn(["no-such-job"], fork=hasattr(os, "fork"))
+    assert child.wait(timeout=60) == 2
 
 
 ORPHAN = textwrap.dedent(
     """
     import os, sys
     from fjr_pin.loop import warm
-    child = warm._spawn(["kinetics"])
+    sys.path.insert(0, sys.argv[2])
+    from test_warm import _tail_job
+    child = warm._spawn([_tail_job()], fork=sys.argv[1] == "fork")
     print(child.pid, flush=True)
     os._exit(0)  # dies without closing anything: the OS closes the pipe
     """
 )
 
 
-def test_the_child_dies_with_its_parent(tmp_path):
-    """A parent that dies abruptly (os._exit) leaves no compiling child behind."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "nb"))
+@pytest.mark.parametrize("fork", [True, False], ids=["forked", "spawned"])
+def test_the_child_dies_with_its_parent(tmp_path, fork):
+    """A parent that dies abruptly (os._exit) leaves no compiling child behind: it goes
+    at once, long before its compile could end."""
+    if fork and not hasattr(os, "fork"):
+        pytest.skip("no fork on this platform")
+    env = dict(
+        os.environ, NUMBA_CACHE_DIR=str(tmp_path / "nb"), FJR_PIN_CACHE_DIR=str(tmp_path / "fjr")
+    )
+    here = os.path.dirname(os.path.abspath(__file__))
     out = subprocess.run(
-        [sys.executable, "-c", ORPHAN], env=env, capture_output=True, text=True, check=True
-    ).stdout
+        [sys.executable, "-c", ORPHAN, "fork" if fork else "spawn", here], env=env,
+        capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
     pid = int(out.split()[0])
-    if process_gone(pid, 30):
+    # its compile (into an empty cache) takes >= 5 s: gone within 3 s is the lifeline
+    if process_gone(pid, 3):
         return
     os.kill(pid, signal.SIGKILL)
-    pytest.fail(f"the compile child {pid} outlived its parent by 30 s")
+    pytest.fail(f"the compile child {pid} outlived its parent by 3 s")
 
 
 def test_off_switch_and_single_core(monkeypatch):
@@ -218,9 +304,9 @@ class _RecordingCompile:
 
 
 def test_the_coriolis_matrix_compiles_at_numbas_level_before_the_step(monkeypatch):
-    """The step kernel compiles at STEP_OPT_LEVEL, but the Coriolis matrix it calls
-    (0.91 µs at level 1, 0.62 at 3 on the panda) is compiled first at numba's own level,
-    and only for a step that computes the matrix."""
+    """The step's kernels compile at STEP_OPT_LEVEL, but the Coriolis matrix the terms
+    kernel calls (0.91 µs at level 1, 0.62 at 3 on the panda) is compiled first at
+    numba's own level, and only for a step whose terms kernel computes the matrix."""
     from numba.core import config as numba_config
 
     monkeypatch.delenv("NUMBA_OPT", raising=False)
@@ -228,10 +314,14 @@ def test_the_coriolis_matrix_compiles_at_numbas_level_before_the_step(monkeypatc
     assert default != fast.STEP_OPT_LEVEL  # else this test could not tell them apart
     seen = []
     monkeypatch.setattr(fast, "coriolis_matrix_after", _RecordingCompile(seen, "matrix"))
+    monkeypatch.setattr(fast, "terms_matrix_kernel", _RecordingCompile(seen, "terms"))
     variant = fast.KernelVariant._from(True, False, True, False, 2, np.zeros((6, 2)))
-    fast._compile_step(_RecordingCompile(seen, "step"), "t1", variant, matrix=True)
-    assert seen == [("matrix", default), ("step", fast.STEP_OPT_LEVEL)]
+    front, tail = _RecordingCompile(seen, "front"), _RecordingCompile(seen, "tail")
+    fast._compile_step(fast.StepKernels(fast.terms_matrix_kernel, front, tail), "t1", variant)
+    level = fast.STEP_OPT_LEVEL
+    assert seen == [("matrix", default), ("terms", level), ("front", level), ("tail", level)]
     assert int(numba_config.OPT) == default  # put back
     seen.clear()
-    fast._compile_step(_RecordingCompile(seen, "step"), "t2", variant, matrix=False)
-    assert seen == [("step", fast.STEP_OPT_LEVEL)]
+    lean = _RecordingCompile(seen, "lean")
+    fast._compile_step(fast.StepKernels(lean, front, tail), "t2", variant)
+    assert seen == [("lean", level), ("front", level), ("tail", level)]

@@ -2,16 +2,18 @@
 
 Per step, Python makes no Pinocchio call: M, C q̇, Cᵀq̇ and g (at the true state and,
 with non-ideal sensors, at the measured one the components see) come from the O(n)
-recursion of :mod:`fjr_pin.model.kinetics` inside the kernel (:func:`step_terms`,
+recursion of :mod:`fjr_pin.model.kinetics` inside compiled code (:func:`step_terms`,
 issue 24: ``mass_matrix_after`` for M, into Pinocchio's ``data.M``), and so does the
 Coriolis matrix where it is needed as a matrix (``integrator="implicit"``, or a
 component whose spec asks for ``coriolis="matrix"``): Pinocchio's C to round-off,
-written into ``data.C`` (``kinetics.coriolis_matrix_after``). Then
-ONE call of a compiled kernel runs the terms, the observers, the controller,
-τ_m = τ_c − Σ tau_comp, the plant's semi-implicit step (friction state implicit),
-the divergence check, the recording into preallocated arrays and — with non-ideal
-sensors — the sensors of the next sample (:func:`fjr_pin.loop.sensors.sense_into` on the
-noise drawn up front). Outputs that need Pinocchio and do not feed back (the
+written into ``data.C`` (``kinetics.coriolis_matrix_after``). A step is three compiled
+kernels (:class:`StepKernels`), which a compiled driver (:func:`drive_steps`) calls
+through their addresses: the terms; the observers and the controller (generated for
+the run's components); then τ_m = τ_c − Σ tau_comp, the plant's step (friction state
+implicit), the divergence check, the recording into preallocated arrays and — with
+non-ideal sensors — the sensors of the next sample
+(:func:`fjr_pin.loop.sensors.sense_into` on the noise drawn up front; generated for the
+run's :class:`KernelVariant`). Outputs that need Pinocchio and do not feed back (the
 CollisionDetector's F̂) are filled in after the run (``compiled_finish``). The kernel calls the very same compiled
 functions the Python classes call (``FlexibleJointPlant.fast_step`` ->
 :func:`fjr_pin.physics.plant.flexible_step_into`, ``MotorPD.command`` ->
@@ -23,9 +25,9 @@ Pinocchio calls it used to need).
 
 The compiled-component protocol (what a controller or observer provides to take
 part) is described in :mod:`fjr_pin.loop.protocols`. ``fjr_pin``
-never imports ``observers``: the step kernel is generated from the kernels' module
-and name into a small module in the cache directory (``FJR_PIN_CACHE_DIR``, default
-``~/.cache/fjr-pin``), compiled with ``cache=True``, so the first call of a new
+never imports ``observers``: the components' kernel is generated from the kernels'
+module and name into a small module in the cache directory (``FJR_PIN_CACHE_DIR``,
+default ``~/.cache/fjr-pin``), compiled with ``cache=True``, so the first call of a new
 combination compiles (seconds, see :func:`compile_seconds`) and later runs — in any
 process — load it from numba's cache.
 """
@@ -168,8 +170,10 @@ def cache_dir() -> Path:
     I_KINW,
     I_CDQ_TRUE,
     I_CDQ_MEAS,
+    I_MAT_TRUE,
+    I_MAT_MEAS,
     I_OBS,
-) = range(37)
+) = range(39)
 #: Per observer, 7 entries from I_OBS: par, par end, st, st end, out col, out end, comp col.
 OBS_STRIDE = 7
 #: Vectors of length n in block V, in this order.
@@ -403,18 +407,33 @@ def step_ref(k, F, I):
 
 
 @njit(cache=True, no_cpython_wrapper=True)
-def step_terms(F, I, sensed, M, C, Mm, Cm, c_true, c_meas):
-    """M (into M, data.M), C q̇, Cᵀq̇, g at the true state (V_C_DQ, V_CT_DQ, V_G) and,
-    with ``sensed``, at the measured one (into Mm and the _MEAS vectors), by
-    :func:`fjr_pin.model.kinetics.coriolis_gravity_into` and
-    :func:`~fjr_pin.model.kinetics.mass_matrix_after`; returns the two (2, n) arrays
-    [C q̇; Cᵀ q̇] (true, measured: the same without sensors). With ``c_true``
-    (``c_meas``) True, also the Coriolis matrix at the true (measured) state into C
-    (Cm), by :func:`fjr_pin.model.kinetics.coriolis_matrix_after`.
+def coriolis_views(F, I):
+    """The two (2, n) arrays [C q̇; Cᵀ q̇] at the true and at the measured state (the
+    same array without sensors), as :func:`step_terms` leaves them."""
+    n = I[I_N]
+    v0 = I[I_V] + V_C_DQ * n
+    cv = F[v0 : v0 + 2 * n].reshape((2, n))
+    if I[I_SENS] == 0:
+        return cv, cv
+    m0 = I[I_V] + V_C_DQ_MEAS * n
+    return cv, F[m0 : m0 + 2 * n].reshape((2, n))
+
+
+@njit(cache=True, no_cpython_wrapper=True)
+def step_terms(p, matrix):
+    """M (into data.M), C q̇, Cᵀq̇, g at the true state (V_C_DQ, V_CT_DQ, V_G) and, with
+    sensors (I_SENS), at the measured one (into the measured M and the _MEAS vectors),
+    by :func:`fjr_pin.model.kinetics.coriolis_gravity_into` and
+    :func:`~fjr_pin.model.kinetics.mass_matrix_after` (C q̇ only where I_CDQ_TRUE /
+    I_CDQ_MEAS asks for it). ``matrix`` (None or True): the kernel also computes the
+    Coriolis matrix (:func:`~fjr_pin.model.kinetics.coriolis_matrix_after`) into
+    data.C where I_MAT_TRUE asks for it, into the measured C where I_MAT_MEAS does.
 
     What ``crba``, ``computeCoriolisMatrix`` and ``computeGeneralizedGravity`` gave the
     step before issue 24, without leaving compiled code.
     """
+    M, C, g, F, I, R = step_buffers(p)
+    Mm, Cm, gm = component_terms(p)
     n, nx = I[I_N], I[I_NX]
     x = F[I[I_X] : I[I_X] + nx]
     a, w = I[I_KIN], I[I_KINW]
@@ -430,10 +449,10 @@ def step_terms(F, I, sensed, M, C, Mm, Cm, c_true, c_meas):
         I[I_CDQ_TRUE] != 0,
     )  # fmt: skip
     mass_matrix_after(T, W, WC, M)
-    if c_true is not None:
+    if matrix is not None and I[I_MAT_TRUE] != 0:
         coriolis_matrix_after(T, W, WC, C)
-    if sensed is None:
-        return cv.reshape((2, n)), cv.reshape((2, n))
+    if I[I_SENS] == 0:
+        return 0
     s_q, s_v = signal_layout(n)[:2]
     y = F[I[I_SMEAS] : I[I_SMEAS] + s_v + n]
     m0 = I[I_V] + V_C_DQ_MEAS * n
@@ -443,9 +462,23 @@ def step_terms(F, I, sensed, M, C, Mm, Cm, c_true, c_meas):
         I[I_CDQ_MEAS] != 0,
     )  # fmt: skip
     mass_matrix_after(T, W, WC, Mm)
-    if c_meas is not None:
+    if matrix is not None and I[I_MAT_MEAS] != 0:
         coriolis_matrix_after(T, W, WC, Cm)
-    return cv.reshape((2, n)), cm.reshape((2, n))
+    return 0
+
+
+@njit(cache=True)
+def terms_kernel(k, p):
+    """The terms of step k (:func:`step_terms`) without the Coriolis matrix: the first
+    of the three kernels a step runs (then the components', then the plant's)."""
+    return step_terms(p, None)
+
+
+@njit(cache=True)
+def terms_matrix_kernel(k, p):
+    """:func:`terms_kernel` with the Coriolis matrix where the int table asks for it
+    (integrator="implicit", or a component with coriolis="matrix")."""
+    return step_terms(p, True)
 
 
 @njit(cache=True, no_cpython_wrapper=True)
@@ -454,7 +487,7 @@ def impl_view(F, I):
     return F[I[I_IMPL] : I[I_IMPL] + implicit_buffer_size(I[I_N])]
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(cache=True, no_cpython_wrapper=True, inline="always")
 def step_tail(k, M, C, Cv, g, F, I, R, flexible, symplectic, implicit, set_valued, curves):
     """τ_m, recording, the plant step and the divergence check (after the components).
 
@@ -462,11 +495,12 @@ def step_tail(k, M, C, Cv, g, F, I, R, flexible, symplectic, implicit, set_value
     (data.C), is read only by ``implicit`` (its trapezoidal Coriolis term).
 
     ``flexible``, ``symplectic``, ``implicit``, ``set_valued``, ``curves``: None or
-    True, the generated kernel's :class:`KernelVariant`. numba prunes a branch on ``arg
-    is None`` from the argument's type before typing it, so a kernel compiles only its
-    own plant step: a rigid run never compiles the flexible-joint step, a semi-implicit
-    one not the symplectic kick, a LuGre one not the Stribeck curve nor the set-valued
-    Gauss-Seidel solve.
+    True, the generated tail kernel's :class:`KernelVariant`, as constants. numba prunes
+    a branch on ``arg is None`` of a constant before typing it, so a kernel compiles only
+    its own plant step: a rigid run never compiles the flexible-joint step, a
+    semi-implicit one not the symplectic kick, a LuGre one not the Stribeck curve nor the
+    set-valued Gauss-Seidel solve. Inlined into the tail kernel (``inline="always"``):
+    a kernel of its own would be compiled, and its whole module optimised, once more.
     """
     n, x, x_new = state_views(F, I)
     nz = I[I_NZ]
@@ -590,19 +624,17 @@ def step_finish_sensed(k, p):
     return sense_next(k, p, step_finish(p))
 
 
-#: The argument types of obs_slices/add_comp: explicit, like vec's, because the generated
-#: kernel passes the observer's index j as a literal (one compile per index otherwise).
-_OBS_ARGS = "(int64, float64[::1], int64[::1], float64[:, ::1], int64)"
-
-
-@njit(_OBS_ARGS, cache=True, no_cpython_wrapper=True)
+# The generated kernel passes obs_slices/add_comp the observer's index as np.int64(j), not
+# as the literal j: numba would compile them once per index (and an explicit signature,
+# like vec's, compiles at import: 0.3 s of a cold start before anything runs in parallel).
+@njit(cache=True, no_cpython_wrapper=True)
 def obs_slices(k, F, I, R, j):
     """(par, st, out) of observer j at step k."""
     b = I_OBS + OBS_STRIDE * j
     return F[I[b] : I[b + 1]], F[I[b + 2] : I[b + 3]], R[k, I[b + 4] : I[b + 5]]
 
 
-@njit(_OBS_ARGS, cache=True, no_cpython_wrapper=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def add_comp(k, F, I, R, j):
     """Σ tau_comp += observer j's tau_comp (if it has one)."""
     c = I[I_OBS + OBS_STRIDE * j + 6]
@@ -618,13 +650,13 @@ def ctl_slices(F, I):
 
 _TEMPLATE = '''"""Generated by fjr_pin.loop.fast for one combination of compiled components; do not edit."""
 # key: {key}
+import numpy as np  # noqa: F401 (np.int64 of an observer's index)
 from numba import njit
 
 from fjr_pin.loop.fast import (
-    V_COMP, V_TAU_C, V_TAU_PREV, add_comp, component_terms, ctl_slices, obs_slices,
-    step_buffers, step_head, step_ref, step_tail, step_terms, vec,
+    V_COMP, V_TAU_C, V_TAU_PREV, add_comp, component_terms, coriolis_views, ctl_slices,
+    obs_slices, step_buffers, step_head, step_ref, vec,
 )
-from fjr_pin.loop.fast import sense_next  # noqa: F401 (used with non-ideal sensors)
 from fjr_pin.loop.step import comp_reset_into
 {imports}
 
@@ -633,7 +665,7 @@ from fjr_pin.loop.step import comp_reset_into
 def step(k, p):
     M, C, g, F, I, R = step_buffers(p)
     Mm, Cm, gm = component_terms(p)
-    Cv, Cvm = step_terms(F, I, {sensed}, M, C, Mm, Cm, {c_true}, {c_meas})
+    Cv, Cvm = coriolis_views(F, I)
     dt = F[0]
     q, dq, th, w, tj = step_head(k, F, I, R, {head})
     tp = vec(F, I, V_TAU_PREV)
@@ -641,12 +673,52 @@ def step(k, p):
 {observers}
     cpar, cst = ctl_slices(F, I)
     _ctl(k, dt, Mm, {ctl_c}, gm, q, dq, th, w, tj, step_ref(k, F, I), cpar, cst, vec(F, I, V_TAU_C))
+    return 0
+'''
+
+_OBS_CALL = """    par, st, out = obs_slices(k, F, I, R, np.int64({j}))
+    _o{j}(k, dt, Mm, {c}, gm, q, dq, th, w, tj, tp, par, st, out)
+    add_comp(k, F, I, R, np.int64({j}))"""
+
+_TAIL_TEMPLATE = '''"""Generated by fjr_pin.loop.fast for one plant step (a KernelVariant); do not edit."""
+# key: {key}
+from numba import njit
+
+from fjr_pin.loop.fast import coriolis_views, sense_next, step_buffers, step_tail  # noqa: F401
+
+
+@njit(cache=True)
+def tail(k, p):
+    M, C, g, F, I, R = step_buffers(p)
+    Cv = coriolis_views(F, I)[0]
     return {tail}
 '''
 
-_OBS_CALL = """    par, st, out = obs_slices(k, F, I, R, {j})
-    _o{j}(k, dt, Mm, {c}, gm, q, dq, th, w, tj, tp, par, st, out)
-    add_comp(k, F, I, R, {j})"""
+
+@dataclass(frozen=True)
+class StepKernels:
+    """The three compiled kernels of one control step, (k, p) -> status each, in the
+    order both drivers call them: ``terms`` (M, C q̇, Cᵀq̇, g — and the Coriolis matrix
+    where needed — at the true and the measured state: :func:`terms_kernel` or
+    :func:`terms_matrix_kernel`), ``front`` (generated for the run's components: the
+    measurements, the observers, the controller) and ``tail`` (generated for its
+    :class:`KernelVariant`: τ_m, the recording, the plant step, the sensors of the next
+    step; its status is the step's).
+
+    Three kernels called through their addresses rather than one that calls the three
+    parts: numba links every callee into a kernel and optimises and compiles the whole
+    module again, so the plant step and the kinetics (most of the code) were compiled
+    once more for every combination of components (seconds of a cold start); now each
+    part is compiled once and a new combination compiles its components only.
+    """
+
+    terms: object
+    front: object
+    tail: object
+
+    def all(self) -> tuple:
+        return self.terms, self.front, self.tail
+
 
 _KERNEL_CACHE: dict[str, object] = {}
 #: Whether a run without Python loads and without the symplectic drift runs its steps in
@@ -694,31 +766,35 @@ def _opt_level(level: int):
             numba_config.OPT = saved
 
 
-def _compile_step(kernel, tag: str, variant: KernelVariant, matrix: bool = False) -> None:
-    """Compile the step kernel for (k, p) — or load it from numba's cache — now, with
-    the drift kernels the driver calls after it in a symplectic run.
+def _compile_step(kernels: StepKernels, tag: str, variant: KernelVariant) -> None:
+    """Compile the three kernels of a step for (k, p) — or load them from numba's cache —
+    now, with the drift kernels the driver calls after them in a symplectic run.
 
-    ``matrix``: the step computes the Coriolis matrix; its kernel
-    (:func:`~fjr_pin.model.kinetics.coriolis_matrix_after`) is compiled first, at numba's
-    own optimisation level (:data:`STEP_OPT_LEVEL`'s note), and the step then uses it.
+    The Coriolis matrix's kernel (:func:`~fjr_pin.model.kinetics.coriolis_matrix_after`,
+    in :func:`terms_matrix_kernel`) is compiled first, at numba's own optimisation
+    level (:data:`STEP_OPT_LEVEL`'s note), and the terms kernel then uses it.
     Prints :data:`COMPILING_NOTICE` if that takes more than a second and records the
     time in :func:`compile_seconds`.
     """
-    if not hasattr(kernel, "compile") or kernel.overloads:
-        return
-    from fjr_pin.loop.warm import matrix_signature
-
     i64 = types.int64
-    todo = [(kernel, (i64, i64))]
+    todo = [(kernel, (i64, i64)) for kernel in kernels.all()]
     if variant.symplectic:
         todo += [(step_drift, (i64,)), (step_finish_sensed, (i64, i64))]
         todo += [(step_hold, (i64, i64))] if not variant.flexible else []
+    todo = [(d, sig) for d, sig in todo if hasattr(d, "compile") and sig not in d.overloads]
+    if not todo:
+        return
+    from fjr_pin.loop.warm import matrix_signature, wait_for
+
     t0 = time.perf_counter()
     with slow_notice(COMPILING_NOTICE):
+        matrix = any(d is terms_matrix_kernel for d, _ in todo)
         if matrix and hasattr(coriolis_matrix_after, "compile"):
             coriolis_matrix_after.compile(matrix_signature())
-        with _opt_level(STEP_OPT_LEVEL):
-            for dispatcher, sig in todo:
+        for dispatcher, sig in todo:
+            if dispatcher is kernels.tail:  # a child may be compiling it (fjr_pin.loop.warm)
+                wait_for(dispatcher)
+            with _opt_level(STEP_OPT_LEVEL):
                 dispatcher.compile(sig)
     _COMPILE_SECONDS.setdefault(tag, time.perf_counter() - t0)
 
@@ -852,56 +928,76 @@ class KernelVariant:
         }
 
 
+def _generated(template: str, key: str, digest: str, prefix: str, **fields):
+    """The module generated from ``template`` for ``key`` (written into
+    :func:`cache_dir` as ``{prefix}_<tag>.py`` when new or changed, imported once per
+    process) and its tag."""
+    tag = hashlib.sha256((key + digest).encode()).hexdigest()[:16]
+    modname = f"_fjr_pin_{prefix}_{tag}"
+    if modname in sys.modules:
+        return sys.modules[modname], tag
+    source = template.format(key=key, **fields)
+    folder = cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"fjr_{prefix}_{tag}.py"
+    if not path.exists() or path.read_text() != source:
+        from fjr_pin.data.files import write_text
+
+        write_text(path, source)
+    spec = importlib.util.spec_from_file_location(modname, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[modname] = module
+    spec.loader.exec_module(module)
+    return module, tag
+
+
+def _tail_kernel(variant: KernelVariant):
+    """The generated, compiled-on-demand tail kernel of ``variant`` (:class:`StepKernels`)."""
+    module, _ = _generated(
+        _TAIL_TEMPLATE, variant.key(), _sources_digest([]), "tail",
+        tail=variant.template_fields()["tail"],
+    )  # fmt: skip
+    return module.tail
+
+
 def _step_kernel(ctl_fn, obs_fns, variant: KernelVariant, forms=None):
-    """The generated, compiled step kernel for this controller/observers combination
-    and plant step (:class:`KernelVariant`); ``forms``: each component's ``coriolis``
-    (controller first; default all "matrix"), what its C argument is."""
+    """(:class:`StepKernels`, tag) for this controller/observers combination and plant
+    step (:class:`KernelVariant`), compiled (or loaded from numba's cache); ``forms``:
+    each component's ``coriolis`` (controller first; default all "matrix"), what its C
+    argument is."""
     if not isinstance(variant, KernelVariant):
         raise TypeError(f"_step_kernel: variant must be a KernelVariant, got {variant!r}")
     names = [_importable(ctl_fn)] + [_importable(f) for f in obs_fns]
     forms = tuple(forms) if forms is not None else ("matrix",) * len(names)
     arg = {"matrix": "Cm", "vectors": "Cvm", "transpose": "Cvm"}
     key = "|".join(f"{m}.{n}:{f[0]}" for (m, n), f in zip(names, forms, strict=True))
-    key += variant.key()
+    fields = variant.template_fields()
+    key += "|flexible" * variant.flexible + "|sensed" * variant.sensed  # what the front reads
     digest = _sources_digest([m for m, _ in names])
-    tag = hashlib.sha256((key + digest).encode()).hexdigest()[:16]
+    # the Coriolis matrix (kinetics.coriolis_matrix_after, in the terms kernel): at the
+    # true state for the implicit step (and a component that reads it without sensors),
+    # at the measured one for a component that reads it with sensors
+    matrix = variant.implicit or "matrix" in forms
+    terms = terms_matrix_kernel if matrix else terms_kernel
+    full = f"{key}|{variant.key()}|{'matrix' if matrix else 'lean'}"
+    tag = hashlib.sha256((full + digest).encode()).hexdigest()[:16]
     if tag in _KERNEL_CACHE:
         return _KERNEL_CACHE[tag], tag
     imports = [f"from {names[0][0]} import {names[0][1]} as _ctl"]
     imports += [f"from {m} import {n} as _o{j}" for j, (m, n) in enumerate(names[1:])]
-    # the Coriolis matrix (kinetics.coriolis_matrix_after, in step_terms): at the true
-    # state for the implicit step (and a component that reads it without sensors), at
-    # the measured one for a component that reads it with sensors
-    matrix = "matrix" in forms
-    flag = {True: "True", False: "None"}
-    c_true = flag[variant.implicit or (matrix and not variant.sensed)]
-    c_meas = flag[matrix and variant.sensed]
-    source = _TEMPLATE.format(
-        key=key,
-        c_true=c_true,
-        c_meas=c_meas,
+    module, _ = _generated(
+        _TEMPLATE, key, digest, "step",
         imports="\n".join(imports),
         observers="\n".join(
             _OBS_CALL.format(j=j, c=arg[forms[j + 1]]) for j in range(len(obs_fns))
         ),
         ctl_c=arg[forms[0]],
-        **variant.template_fields(),
-    )
-    folder = cache_dir()
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"fjr_step_{tag}.py"
-    if not path.exists() or path.read_text() != source:
-        from fjr_pin.data.files import write_text
-
-        write_text(path, source)
-    modname = f"_fjr_pin_step_{tag}"
-    spec = importlib.util.spec_from_file_location(modname, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[modname] = module
-    spec.loader.exec_module(module)
-    _compile_step(module.step, tag, variant, "True" in (c_true, c_meas))
-    _KERNEL_CACHE[tag] = module.step
-    return module.step, tag
+        head=fields["head"],
+    )  # fmt: skip
+    kernels = StepKernels(terms, module.step, _tail_kernel(variant))
+    _compile_step(kernels, tag, variant)
+    _KERNEL_CACHE[tag] = kernels
+    return kernels, tag
 
 
 # --------------------------------------------------------------------------- support
@@ -963,6 +1059,11 @@ class CompiledRun:
         vectors = "vectors" in forms
         self.cdq_true = (not implicit and not self.symplectic) or (vectors and sensing is None)
         self.cdq_meas = vectors and sensing is not None
+        #: The Coriolis matrix at the measured state: only for a component that asks for
+        #: it; at the true state: for integrator="implicit" (or that component without
+        #: sensors). The terms kernel computes it; everything else reads its O(n) vectors.
+        self.matrix_meas = "matrix" in forms
+        self.matrix_true = implicit or (self.matrix_meas and sensing is None)
         self.I = self._int_table(spec, ref, implicit)
         self.F = self._float_buffer(spec, size, ctl_spec, ref)
         self.V = self.F[slice(*self.blocks["V"])].reshape(N_VECTORS, self.n)
@@ -971,13 +1072,7 @@ class CompiledRun:
         if flexible:
             self.V[V_K], self.V[V_B], self.V[V_D] = plant.K, plant.B, plant.D
         self.R = np.empty((spec.n_steps + 1, col))  # every entry is written by the loop
-        #: The Coriolis matrix at the measured state: only for a component that asks for
-        #: it; at the true state: for integrator="implicit" (or that component without
-        #: sensors). The kernel computes it (step_terms); everything else reads the O(n)
-        #: vectors of step_terms.
-        self.matrix_meas = "matrix" in forms
-        self.matrix_true = implicit or (self.matrix_meas and sensing is None)
-        self.kernel, self.tag = _step_kernel(
+        self.kernels, self.tag = _step_kernel(
             ctl_spec.kernel, [o.kernel for o in obs_specs], KernelVariant.of(self.I, self.F),
             forms,
         )  # fmt: skip
@@ -1023,6 +1118,8 @@ class CompiledRun:
         I[I_IMPL] = blocks["impl"][0] if implicit else 0
         I[I_KIN], I[I_KINW] = blocks["kin"][0], blocks["kinw"][0]
         I[I_CDQ_TRUE], I[I_CDQ_MEAS] = int(self.cdq_true), int(self.cdq_meas)
+        I[I_MAT_TRUE] = int(self.matrix_true)
+        I[I_MAT_MEAS] = int(self.matrix_meas and sensing is not None)
         if sensing is not None:
             I[I_SENS] = 1
             I[I_SPAR], I[I_SPAR_END] = blocks["spar"]
@@ -1107,25 +1204,20 @@ class CompiledRun:
             self._check_addresses(data, P, "the loop")
             return (status, k) if status else (STATUS_OK, self.n_steps)
         loads, l = step_loads, self.loads.l  # τ_ext at the true q, before the step
-        kernel = self._drift_kernel(arm) if self.symplectic else self.kernel
+        kernel = self._drift_kernel(arm) if self.symplectic else self._python_step()
         status = 0
         for k in range(self.n_steps + 1):
             if pre is not None:  # before the terms: a Python load may call Pinocchio
                 pre(k)
             # M, C q̇, Cᵀq̇, g (and C where needed), at the true and the measured state:
-            # the kernel's step_terms (no Pinocchio call per step)
+            # the terms kernel (no Pinocchio call per step)
             if need is not None and need[k]:
                 loads(k, p, l)
                 if loads is step_loads:  # compiled by now
                     loads = _entry_point(step_loads)
-            if k == 0:  # compiled (or loaded from the cache) by _step_kernel already
-                status = kernel(0, p)
-                if not self.symplectic:
-                    kernel = self._entry()  # compiled by now
-            else:
-                status = kernel(k, p)
-                if bar is not None and k % 1000 == 0:
-                    bar.update(1000)
+            status = kernel(k, p)
+            if bar is not None and k % 1000 == 0 and k:
+                bar.update(1000)
             if status:
                 break
         self._check_addresses(data, P, "the loop")
@@ -1135,7 +1227,9 @@ class CompiledRun:
         """The steps in the compiled loop :func:`drive_steps` (in blocks of 1,000 for a
         progress bar); (status, k) of the first failing step, or (0, n_steps + 1)."""
         N = self.n_steps + 1
-        step = _function_address(self.kernel, (types.int64, types.int64))
+        terms, front, tail = (
+            _function_address(kernel, (types.int64, types.int64)) for kernel in self.kernels.all()
+        )
         if need is None:
             need, loads = np.zeros(0, dtype=np.bool_), _function_address(no_loads, _LOADS_SIG)
         else:
@@ -1148,18 +1242,32 @@ class CompiledRun:
         with _raised_in_kernels() as raised:
             while k < N and not status and not raised:
                 end = min(k + block, N)
-                status, k_next = drive_steps(step, loads, k, end, p, self.loads.l, need)
+                status, k_next = drive_steps(
+                    terms, front, tail, loads, k, end, p, self.loads.l, need
+                )
                 if bar is not None and not status:
                     bar.update(k_next - k)
                 k = k_next
         return status, k
 
+    def _python_step(self):
+        """One step from Python: the three kernels' compiled entry points in turn
+        (:class:`StepKernels`); the status of the tail."""
+        terms, front, tail = (_entry_point(kernel) for kernel in self.kernels.all())
+
+        def step(k, p):
+            terms(k, p)
+            front(k, p)
+            return tail(k, p)
+
+        return step
+
     def _drift_kernel(self, arm):
-        """integrator="symplectic": the kick (the step kernel), then the drift's fixed
+        """integrator="symplectic": the kick (the step's kernels), then the drift's fixed
         point on M(q⁺) driven from Python, then the finish."""
         model, data = arm.model, arm.data
         q_new = self.x_new[0 : self.n]
-        step_kernel = self.kernel
+        step_kernel = self._python_step()
         # only set-valued friction on a rigid arm can hold a joint through the drift
         fkind, ftable = self.plant._compiled_friction()
         may_hold = not self.flexible and friction_is_set_valued(fkind, ftable)
@@ -1186,14 +1294,6 @@ class CompiledRun:
                 "must not assign arm.data.M/C/g; simulate(..., compiled=False) runs such "
                 "code."
             )
-
-    def _entry(self):
-        """The kernel's compiled entry point for (int64, int64) once it exists.
-
-        Calling it skips the dispatcher's argument typing (~80 ns of a ~6 µs step);
-        before the first compile, or if numba changes this internal, the dispatcher.
-        """
-        return _entry_point(self.kernel)
 
     def _gravity_vectors(self):
         """The V vectors step_terms writes g into: (true, measured; the same without sensors)."""
@@ -1344,15 +1444,18 @@ def no_loads(k, p, l):
 
 
 @njit(cache=True)
-def drive_steps(step, loads, k0, k1, p, l, need):
+def drive_steps(terms, front, tail, loads, k0, k1, p, l, need):
     """Steps k0 .. k1 − 1 of a run in compiled code: ``loads(k, p, l)`` where need[k]
-    (need empty: none), then ``step(k, p)``; (status, k) of the first step whose status
-    is not 0, else (0, k1). ``step`` and ``loads`` are first-class functions
-    (:func:`_function_address`): the same kernels the Python driver calls."""
+    (need empty: none), then ``terms(k, p)``, ``front(k, p)``, ``tail(k, p)`` (a
+    :class:`StepKernels`); (status, k) of the first step whose tail's status is not 0,
+    else (0, k1). The kernels are first-class functions (:func:`_function_address`): the
+    same ones the Python driver calls."""
     for k in range(k0, k1):
         if need.size and need[k]:
             loads(k, p, l)
-        status = step(k, p)
+        terms(k, p)
+        front(k, p)
+        status = tail(k, p)
         if status:
             return status, k
     return 0, k1

@@ -1,42 +1,47 @@
 """A cold first run compiles on two cores (issue 24's cold start).
 
-With empty numba caches the first compiled run of a process compiles two large, mutually
-independent pieces one after the other: the O(n) kinetics recursion
-(:func:`fjr_pin.model.kinetics.coriolis_gravity_into`, which the run's first
-:meth:`~fjr_pin.RobotArm.terms` needs, ~3 s) and the plant step of the kernel
-(:func:`fjr_pin.loop.fast.step_tail` with the friction law, the solves and the
-recording, ~6 s). :func:`compile_cold_kernels` compiles the first (with the mass
-matrix; for a flexible arm the gravity pass of a motor PD's g(q_d), and the implicit
-step's Coriolis matrix where it is needed) in a child process
-while this one compiles the second; the child writes numba's on-disk cache, which this
-process then loads instead of compiling. The kernels and their machine code are the
-ones a serial compile gives (the same sources and optimisation levels): only the wall
-time changes.
+With empty numba caches the first compiled run of a process compiles, one after the
+other, the O(n) kinetics recursion (:func:`fjr_pin.model.kinetics.coriolis_gravity_into`
+and the mass matrix, which the run's first :meth:`~fjr_pin.RobotArm.terms` needs, ~3 s),
+the step's terms kernel, its components (front) kernel, and its plant step — the tail
+kernel of :class:`fjr_pin.loop.fast.StepKernels` (:func:`fjr_pin.loop.fast.step_tail`
+with the friction law, the solves and the recording, ~5 s). The tail depends only on the
+run's :class:`~fjr_pin.loop.fast.KernelVariant`, known before anything runs:
+:func:`compile_cold_kernels` starts a child process that compiles it, and returns at
+once; this process compiles the kinetics, resets the components and compiles the terms
+and the front, and waits for the child (:func:`wait_for`) only when it needs the tail.
+The child writes numba's on-disk cache, which this process then loads instead of
+compiling. The kernels and their machine code are the ones a serial compile gives (the
+same sources and optimisation levels): only the wall time changes.
 
-It does nothing when the kernels are already compiled or cached, with one core, with
-``NUMBA_DISABLE_JIT``, or with ``FJR_PIN_PARALLEL_COMPILE=0``. The child is bound to
-this process: it exits when its stdin (a pipe from here) closes, which the operating
-system does when this process dies; it is killed if it outlives its use. If the child
-fails or is slow, this process compiles what it needs itself, as before.
+It does nothing when the tail is already compiled or cached, when this process has no
+kinetics of its own to compile meanwhile, with one core, with ``NUMBA_DISABLE_JIT``, or
+with ``FJR_PIN_PARALLEL_COMPILE=0``. The child is bound to this process: it exits when
+its stdin (a pipe from here) closes, which the operating system does when this process
+dies; it is killed if it outlives its use (and at exit). If the child fails or is slow,
+this process compiles what it needs itself, as before.
 """
 
 from __future__ import annotations
 
+import atexit
 import os
 import subprocess
 import sys
 import threading
 from pathlib import Path
 
-#: Seconds to wait for the child after this process's share (it is then killed and
-#: this process compiles the kinetics itself).
+#: Seconds to wait for the child once this process needs its kernel (it is then killed
+#: and this process compiles the kernel itself).
 CHILD_TIMEOUT_S = 300.0
 
 #: The kernel variants this process has already looked at: a later run of one of them
 #: finds its kernels compiled (by the first run) and skips the checks (0.6 ms a run:
-#: the on-disk cache index of ``fast.step_tail`` is read when its overload is not in
-#: this process, as when it is compiled into the step kernel only).
+#: the on-disk cache index of the tail kernel is read when it is not in this process).
 _LOOKED_AT: set = set()
+#: Tail kernel (a dispatcher) -> the child compiling it.
+_PENDING: dict = {}
+_LOCK = threading.Lock()
 
 
 def _arrays():
@@ -68,17 +73,11 @@ def matrix_signature() -> tuple:
     return (f2c, f1, f1, f2f)
 
 
-def step_tail_signature(variant) -> tuple:
-    """The argument types of ``fast.step_tail`` in the step kernel of ``variant`` (a
-    :class:`fjr_pin.loop.fast.KernelVariant`): k, M, C (data.M/data.C, Fortran), Cv,
-    g, F, I, R and the variant's flags (True as a literal, None)."""
-    flags = (variant.flexible, variant.symplectic, variant.implicit)
-    flags += (variant.set_valued, variant.curves)  # step_tail's order (template_fields)
+def step_signature() -> tuple:
+    """(k, p): the signature of each of a step's three kernels (``fast.StepKernels``)."""
     from numba import types
 
-    f1, f2c, f2f, i1 = _arrays()
-    flag_types = tuple(types.literal(True) if f else types.none for f in flags)
-    return (types.int64, f2f, f2f, f2c, f1, f1, i1, f2c, *flag_types)
+    return (types.int64, types.int64)
 
 
 def is_cold(dispatcher, signature) -> bool:
@@ -103,9 +102,10 @@ def enabled() -> bool:
 
 
 def compile_cold_kernels(spec) -> bool:
-    """Compile the kinetics kernel(s) in a child while this process compiles the plant
-    step of ``spec`` (a :class:`~fjr_pin.loop.simulation.RunSpec` the compiled loop can
-    run); returns True if the child was used. Call it before the run's first
+    """Start a child compiling the tail kernel of ``spec`` (a
+    :class:`~fjr_pin.loop.simulation.RunSpec` the compiled loop can run) while this
+    process compiles the rest; returns True if the child was started (it is waited for
+    by :func:`wait_for`, when the tail is compiled). Call it before the run's first
     :meth:`~fjr_pin.RobotArm.terms`."""
     from fjr_pin.loop import fast
     from fjr_pin.model import kinetics
@@ -116,34 +116,58 @@ def compile_cold_kernels(spec) -> bool:
     if variant in _LOOKED_AT:
         return False
     _LOOKED_AT.add(variant)
-    tail = step_tail_signature(variant)
-    jobs = []
-    if is_cold(kinetics.coriolis_gravity_into, kinetics_signature()):
-        jobs.append("kinetics")
+    if not is_cold(kinetics.coriolis_gravity_into, kinetics_signature()):
+        return False  # this process would have little to do meanwhile: compile serially
+    tail = fast._tail_kernel(variant)
+    if not is_cold(tail, step_signature()):
+        return False
+    jobs = [f"tail={tail.py_func.__module__}={tail.py_func.__code__.co_filename}"]
     if is_cold(kinetics.mass_matrix_after, matrix_signature()):
-        jobs.append("mass")  # M in every run's first terms and step
-    if variant.implicit and is_cold(kinetics.coriolis_matrix_after, matrix_signature()):
-        jobs.append("matrix")
-    if variant.flexible and is_cold(kinetics.gravity_rows_into, gravity_signature()):
-        jobs.append("gravity")  # the g(q_d) of a motor PD's reference
-    if not jobs or not is_cold(fast.step_tail, tail):
-        return False  # nothing to share: compile as before
+        # M (0.6 s), which this process needs after the kinetics (3 s): first
+        jobs.insert(0, "mass")
     child = _spawn(jobs)
     if child is None:
         return False
+    with _LOCK:
+        _PENDING[tail] = child
+    return True
+
+
+def wait_for(kernel) -> None:
+    """Wait for the child compiling ``kernel`` (if one is), so that this process loads
+    it from numba's cache; a child slower than :data:`CHILD_TIMEOUT_S` is killed."""
+    with _LOCK:
+        child = _PENDING.pop(kernel, None)
+    if child is None:
+        return
     try:
-        with fast._opt_level(fast.STEP_OPT_LEVEL):  # what the step kernel compiles it at
-            fast.step_tail.compile(tail)
         child.wait(timeout=CHILD_TIMEOUT_S)
     except subprocess.TimeoutExpired:
         pass
     finally:
         _end(child)
-    return True
 
 
-def _spawn(jobs):
-    """The child compiling ``jobs`` (None if it cannot start)."""
+def _end_all() -> None:
+    """At exit: no child outlives this process's use of it."""
+    with _LOCK:
+        children = list(_PENDING.values())
+        _PENDING.clear()
+    for child in children:
+        _end(child)
+
+
+atexit.register(_end_all)
+
+
+def _spawn(jobs, fork: bool | None = None):
+    """The child compiling ``jobs`` (None if it cannot start): a fork of this process
+    on Linux (it starts at once, with everything imported: ~0.9 s less than a fresh
+    interpreter, on a cold start's critical path), else a fresh interpreter."""
+    if fork is None:
+        fork = sys.platform.startswith("linux") and hasattr(os, "fork")
+    if fork:
+        return _fork(jobs)
     root = str(Path(__file__).resolve().parents[2])  # the folder of this fjr_pin
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
@@ -157,6 +181,84 @@ def _spawn(jobs):
         return None
 
 
+class _Lifeline:
+    """The parent's end of a forked child's pipe (``stdin`` of a spawned one)."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            fd, self.fd = self.fd, -1
+            os.close(fd)
+
+
+class _Forked:
+    """A forked child, with the part of :class:`subprocess.Popen` :func:`_end` and
+    :func:`wait_for` use."""
+
+    def __init__(self, pid: int, lifeline: int):
+        self.pid, self.stdin, self.returncode = pid, _Lifeline(lifeline), None
+
+    def poll(self):
+        if self.returncode is None:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+            if pid:
+                self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def wait(self, timeout=None):
+        import time
+
+        end = None if timeout is None else time.monotonic() + timeout
+        while self.poll() is None:
+            if end is not None and time.monotonic() > end:
+                raise subprocess.TimeoutExpired("fjr-pin compile child", timeout)
+            time.sleep(0.005)
+        return self.returncode
+
+    def kill(self) -> None:
+        if self.returncode is None:
+            try:
+                os.kill(self.pid, 9)
+            except ProcessLookupError:
+                pass
+
+
+def _fork(jobs):
+    """Fork a child that compiles ``jobs`` and exits; it also exits as soon as the pipe
+    from this process closes (this process ended it, or died). numba's compiler lock is
+    held across the fork, so that no other thread of this process is inside a compile
+    the child would inherit half-done; the child writes nothing on this process's
+    stdout/stderr and runs none of its exit handlers."""
+    import warnings
+
+    from numba.core.compiler_lock import global_compiler_lock
+
+    read, write = os.pipe()
+    with global_compiler_lock, warnings.catch_warnings():
+        # Python >= 3.12 warns on a fork of a process with threads: the child here
+        # only compiles (the lock above) and leaves by os._exit
+        warnings.simplefilter("ignore", DeprecationWarning)
+        try:
+            pid = os.fork()
+        except OSError:
+            os.close(read), os.close(write)
+            return None
+        if pid == 0:  # the child
+            code = 1
+            try:
+                os.close(write)
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, 1), os.dup2(devnull, 2)
+                _exit_when_closed(read)
+                code = _child(jobs)
+            finally:
+                os._exit(code)
+    os.close(read)
+    return _Forked(pid, write)
+
+
 def _end(child) -> None:
     """Close the child's lifeline and make sure it is gone."""
     try:
@@ -168,12 +270,13 @@ def _end(child) -> None:
     child.wait()
 
 
-def _exit_when_parent_goes() -> None:
-    """In the child: exit as soon as stdin (the parent's pipe) closes."""
+def _exit_when_closed(fd: int) -> None:
+    """In the child: exit as soon as the parent's pipe (file descriptor ``fd``) closes."""
 
     def watch():
         try:
-            sys.stdin.buffer.read()
+            while os.read(fd, 4096):
+                pass
         finally:
             os._exit(3)
 
@@ -181,22 +284,32 @@ def _exit_when_parent_goes() -> None:
 
 
 def _child(jobs) -> int:
-    from fjr_pin.model import kinetics
+    """Compile ``jobs``: ``mass`` (the mass matrix's kernel) and
+    ``tail=<module name>=<file>`` (a generated tail kernel, at the level
+    :func:`fjr_pin.loop.fast._compile_step` compiles it)."""
+    import importlib.util
+
+    from fjr_pin.loop import fast
 
     for job in jobs:
-        if job == "kinetics":
-            kinetics.coriolis_gravity_into.compile(kinetics_signature())
-        elif job == "mass":
+        if job == "mass":  # at numba's default level, as a Python call compiles it
+            from fjr_pin.model import kinetics
+
             kinetics.mass_matrix_after.compile(matrix_signature())
-        elif job == "gravity":
-            kinetics.gravity_rows_into.compile(gravity_signature())
-        elif job == "matrix":  # numba's default level, as fast._compile_step compiles it
-            kinetics.coriolis_matrix_after.compile(matrix_signature())
-        else:
+            continue
+        kind, _, where = job.partition("=")
+        modname, _, path = where.partition("=")
+        if kind != "tail" or not modname or not path:
             return 2
+        spec = importlib.util.spec_from_file_location(modname, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[modname] = module
+        spec.loader.exec_module(module)
+        with fast._opt_level(fast.STEP_OPT_LEVEL):
+            module.tail.compile(step_signature())
     return 0
 
 
 if __name__ == "__main__":
-    _exit_when_parent_goes()
+    _exit_when_closed(sys.stdin.fileno())
     sys.exit(_child(sys.argv[1:]))
