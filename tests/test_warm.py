@@ -220,6 +220,29 @@ def test_the_child_exits_when_its_parent_closes_the_pipe(tmp_path, fork):
     assert out.split() == ["True", "3"]  # compiling when the pipe closed; then gone
 
 
+def test_only_a_script_or_the_cli_forks(monkeypatch):
+    """A fork copies only the calling thread: from a thread that is not the main one, or
+    beside a thread that is not fjr-pin's own (a Jupyter kernel's, a Dask worker's), the
+    child is a fresh interpreter."""
+    import threading
+
+    if not (sys.platform.startswith("linux") and hasattr(os, "fork")):
+        assert not warm.can_fork()
+        return
+    monkeypatch.setattr(threading, "enumerate", lambda: [threading.main_thread()])
+    assert warm.can_fork()
+    seen = []
+    worker = threading.Thread(target=lambda: seen.append(warm.can_fork()))
+    worker.start(), worker.join()
+    assert seen == [False]
+    stranger = threading.Thread(name="some kernel's heartbeat")
+    monkeypatch.setattr(threading, "enumerate", lambda: [threading.main_thread(), stranger])
+    assert not warm.can_fork()
+    own = threading.Thread(name="fjr-pin notices")
+    monkeypatch.setattr(threading, "enumerate", lambda: [threading.main_thread(), own])
+    assert warm.can_fork()
+
+
 def test_a_bad_job_fails_the_child():
     child = warm._spawn(["no-such-job"], fork=hasattr(os, "fork"))
     assert child.wait(timeout=60) == 2

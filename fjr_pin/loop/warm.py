@@ -16,10 +16,11 @@ same sources and optimisation levels): only the wall time changes.
 
 It does nothing when the tail is already compiled or cached, when this process has no
 kinetics of its own to compile meanwhile, with one core, with ``NUMBA_DISABLE_JIT``, or
-with ``FJR_PIN_PARALLEL_COMPILE=0``. The child is bound to this process: it exits when
-its stdin (a pipe from here) closes, which the operating system does when this process
-dies; it is killed if it outlives its use (and at exit). If the child fails or is slow,
-this process compiles what it needs itself, as before.
+with ``FJR_PIN_PARALLEL_COMPILE=0``. The child is a fork of this process in a script or
+the CLI (:func:`can_fork`), else a fresh interpreter. It is bound to this process: it
+exits when its pipe from here (a fresh interpreter's stdin) closes, which the operating
+system does when this process dies; it is killed if it outlives its use (and at exit).
+If the child fails or is slow, this process compiles what it needs itself, as before.
 """
 
 from __future__ import annotations
@@ -160,12 +161,30 @@ def _end_all() -> None:
 atexit.register(_end_all)
 
 
+#: The threads of fjr-pin that may run while it forks (they hold no lock while idle).
+_OWN_THREADS = ("fjr-pin notices",)
+
+
+def can_fork() -> bool:
+    """Whether the compile child may be a fork of this process: on Linux, from the main
+    thread of a process whose other threads are fjr-pin's own (a script, the CLI). A
+    fork copies no thread but the caller, so a lock another thread held at that moment
+    (a Jupyter kernel's, a Dask worker's) would stay held in the child for good: those
+    processes start a fresh interpreter instead (~0.9 s later on a cold start)."""
+    if not sys.platform.startswith("linux") or not hasattr(os, "fork"):
+        return False
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    main = threading.main_thread()
+    return all(t is main or t.name in _OWN_THREADS for t in threading.enumerate())
+
+
 def _spawn(jobs, fork: bool | None = None):
     """The child compiling ``jobs`` (None if it cannot start): a fork of this process
-    on Linux (it starts at once, with everything imported: ~0.9 s less than a fresh
-    interpreter, on a cold start's critical path), else a fresh interpreter."""
+    where :func:`can_fork` (it starts at once, with everything imported: ~0.9 s less than
+    a fresh interpreter, on a cold start's critical path), else a fresh interpreter."""
     if fork is None:
-        fork = sys.platform.startswith("linux") and hasattr(os, "fork")
+        fork = can_fork()
     if fork:
         return _fork(jobs)
     root = str(Path(__file__).resolve().parents[2])  # the folder of this fjr_pin
@@ -251,6 +270,7 @@ def _fork(jobs):
                 os.close(write)
                 devnull = os.open(os.devnull, os.O_WRONLY)
                 os.dup2(devnull, 1), os.dup2(devnull, 2)
+                warnings.simplefilter("ignore")  # nothing goes through sys.stderr's lock
                 _exit_when_closed(read)
                 code = _child(jobs)
             finally:
