@@ -117,13 +117,7 @@ def test_the_signatures_warm_compiles_are_the_ones_the_step_kernel_asks_for(tmp_
     signature the child compiles, and ask numba for exactly the kinetics, mass-matrix
     and Coriolis-matrix signatures that warm checks and compiles ahead (a mismatch would
     compile them twice)."""
-    env = dict(
-        os.environ, FJR_PIN_CACHE_DIR=str(tmp_path / "fjr"), NUMBA_CACHE_DIR=str(tmp_path / "nb"),
-        FJR_PIN_PARALLEL_COMPILE="0",
-    )  # fmt: skip
-    out = subprocess.run(
-        [sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, check=True
-    ).stdout
+    out = _fresh_process(PROBE, tmp_path, parallel="0")
     import json
 
     got = json.loads(out.strip().splitlines()[-1])
@@ -156,14 +150,7 @@ def test_a_cold_run_loads_the_tail_its_child_compiled(tmp_path):
     """With empty caches and two cores, the run's tail kernel is compiled by the child
     and only loaded here (a cache hit, no compile), the front is compiled here, and no
     child is left pending after the run."""
-    env = dict(
-        os.environ, FJR_PIN_CACHE_DIR=str(tmp_path / "fjr"), NUMBA_CACHE_DIR=str(tmp_path / "nb"),
-        FJR_PIN_PARALLEL_COMPILE="1",
-    )  # fmt: skip
-    out = subprocess.run(
-        [sys.executable, "-c", CHILD_COMPILES], env=env, capture_output=True, text=True,
-        check=True,
-    ).stdout  # fmt: skip
+    out = _fresh_process(CHILD_COMPILES, tmp_path, parallel="1")
     import json
 
     got = json.loads(out.strip().splitlines()[-1])
@@ -179,6 +166,21 @@ def test_is_cold_sees_compiled_and_cached_kernels():
     assert warm.is_cold(kinetics.coriolis_gravity_into, warm.matrix_signature())  # never asked
 
 
+def _fresh_process(script: str, tmp_path, *args: str, parallel: str | None = None) -> str:
+    """stdout of ``script`` run in a fresh interpreter (numba reads NUMBA_CACHE_DIR when
+    it is imported) with empty caches under ``tmp_path`` and this folder importable."""
+    env = dict(
+        os.environ, FJR_PIN_CACHE_DIR=str(tmp_path / "fjr"), NUMBA_CACHE_DIR=str(tmp_path / "nb")
+    )
+    if parallel is not None:
+        env["FJR_PIN_PARALLEL_COMPILE"] = parallel
+    here = os.path.dirname(os.path.abspath(__file__))
+    return subprocess.run(
+        [sys.executable, "-c", script, *args, here], env=env, capture_output=True, text=True,
+        check=True,
+    ).stdout  # fmt: skip
+
+
 def _tail_job() -> str:
     """The child's job of compiling a (fresh) tail kernel: ~5 s into an empty cache."""
     arm = fp.RobotArm.from_name("planar_2r")
@@ -191,7 +193,7 @@ LIFELINE = textwrap.dedent(
     """
     import sys, time
     from fjr_pin.loop import warm
-    sys.path.insert(0, sys.argv[2])
+    sys.path.insert(0, sys.argv[-1])
     from test_warm import _tail_job
     child = warm._spawn([_tail_job()], fork=sys.argv[1] == "fork")
     time.sleep(0.5)
@@ -209,14 +211,7 @@ def test_the_child_exits_when_its_parent_closes_the_pipe(tmp_path, fork):
     In a fresh process: numba reads NUMBA_CACHE_DIR when it is imported."""
     if fork and not hasattr(os, "fork"):
         pytest.skip("no fork on this platform")
-    env = dict(
-        os.environ, NUMBA_CACHE_DIR=str(tmp_path / "nb"), FJR_PIN_CACHE_DIR=str(tmp_path / "fjr")
-    )
-    here = os.path.dirname(os.path.abspath(__file__))
-    out = subprocess.run(
-        [sys.executable, "-c", LIFELINE, "fork" if fork else "spawn", here], env=env,
-        capture_output=True, text=True, check=True,
-    ).stdout  # fmt: skip
+    out = _fresh_process(LIFELINE, tmp_path, "fork" if fork else "spawn")
     assert out.split() == ["True", "3"]  # compiling when the pipe closed; then gone
 
 
@@ -252,7 +247,7 @@ ORPHAN = textwrap.dedent(
     """
     import os, sys
     from fjr_pin.loop import warm
-    sys.path.insert(0, sys.argv[2])
+    sys.path.insert(0, sys.argv[-1])
     from test_warm import _tail_job
     child = warm._spawn([_tail_job()], fork=sys.argv[1] == "fork")
     print(child.pid, flush=True)
@@ -267,15 +262,7 @@ def test_the_child_dies_with_its_parent(tmp_path, fork):
     at once, long before its compile could end."""
     if fork and not hasattr(os, "fork"):
         pytest.skip("no fork on this platform")
-    env = dict(
-        os.environ, NUMBA_CACHE_DIR=str(tmp_path / "nb"), FJR_PIN_CACHE_DIR=str(tmp_path / "fjr")
-    )
-    here = os.path.dirname(os.path.abspath(__file__))
-    out = subprocess.run(
-        [sys.executable, "-c", ORPHAN, "fork" if fork else "spawn", here], env=env,
-        capture_output=True, text=True, check=True,
-    ).stdout  # fmt: skip
-    pid = int(out.split()[0])
+    pid = int(_fresh_process(ORPHAN, tmp_path, "fork" if fork else "spawn").split()[0])
     # its compile (into an empty cache) takes >= 5 s: gone within 3 s is the lifeline
     if process_gone(pid, 3):
         return

@@ -917,13 +917,13 @@ class KernelVariant:
         )
 
     def template_fields(self) -> dict[str, str]:
-        """The step_head arguments and the return expression of the generated step."""
+        """The step_head arguments of the generated components kernel ("head") and the
+        return expression of the generated tail kernel ("tail")."""
         flag = {True: "True", False: "None"}
         flags = (self.flexible, self.symplectic, self.implicit, self.set_valued, self.curves)
         tail = f"step_tail(k, M, C, Cv, g, F, I, R, {', '.join(flag[f] for f in flags)})"
         return {
             "head": f"{flag[self.flexible]}, {flag[self.sensed]}",
-            "sensed": flag[self.sensed],
             "tail": f"sense_next(k, p, {tail})" if self.sensed else tail,
         }
 
