@@ -327,6 +327,13 @@ def _notes(m: dict, without, bound: float, zeta, kd: float) -> list[str]:
             f"K_p|q_i - q_d,i| = |tau_f,i| <= F_s, i.e. |q_i - q_d,i| <= F_s/K_p = {bound:g} rad "
             f"(here max {err:.3g} rad)"
         )
+        held = np.abs(without.tau_f[-2]).max()
+        miss = np.abs(without["dob.d_hat"][-1] - without.tau_f[-2]).max()
+        notes.append(
+            "in that run the same DOB only estimates (mode='estimate': it applies nothing): "
+            f"at rest its d-hat is the friction that holds the arm, max |tau_f| {held:.3g} N*m, "
+            f"to {miss:.2g} N*m"
+        )
     else:
         notes.append(
             f"WARNING: without the DOB the arm is {'at rest' if at_rest else 'still moving'} "

@@ -59,6 +59,7 @@ def test_seed_dob_sticks_without_and_converges_with_the_dob(seed_dob):
     np.testing.assert_allclose(d["dob.d_hat"][-1], d.tau_f[-1], atol=1e-3)
     # and, applying nothing in the PD + g run, the static friction that holds it stuck
     np.testing.assert_allclose(w["dob.d_hat"][-1], w.tau_f[-1], atol=1e-3)
+    assert any("only estimates" in n and "holds the arm" in n for n in seed_dob.notes)
 
 
 def test_seed_dobs_pd_run_is_the_pd_alone_bit_for_bit():
