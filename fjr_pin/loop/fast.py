@@ -930,8 +930,8 @@ class KernelVariant:
 
 def _generated(template: str, key: str, digest: str, prefix: str, **fields):
     """The module generated from ``template`` for ``key`` (written into
-    :func:`cache_dir` as ``{prefix}_<tag>.py`` when new or changed, imported once per
-    process) and its tag."""
+    :func:`cache_dir` as ``fjr_{prefix}_<tag>.py`` when new or changed, imported once
+    per process as ``_fjr_pin_{prefix}_<tag>``) and its tag."""
     tag = hashlib.sha256((key + digest).encode()).hexdigest()[:16]
     modname = f"_fjr_pin_{prefix}_{tag}"
     if modname in sys.modules:
@@ -971,7 +971,6 @@ def _step_kernel(ctl_fn, obs_fns, variant: KernelVariant, forms=None):
     forms = tuple(forms) if forms is not None else ("matrix",) * len(names)
     arg = {"matrix": "Cm", "vectors": "Cvm", "transpose": "Cvm"}
     key = "|".join(f"{m}.{n}:{f[0]}" for (m, n), f in zip(names, forms, strict=True))
-    fields = variant.template_fields()
     key += "|flexible" * variant.flexible + "|sensed" * variant.sensed  # what the front reads
     digest = _sources_digest([m for m, _ in names])
     # the Coriolis matrix (kinetics.coriolis_matrix_after, in the terms kernel): at the
@@ -992,7 +991,7 @@ def _step_kernel(ctl_fn, obs_fns, variant: KernelVariant, forms=None):
             _OBS_CALL.format(j=j, c=arg[forms[j + 1]]) for j in range(len(obs_fns))
         ),
         ctl_c=arg[forms[0]],
-        head=fields["head"],
+        head=variant.template_fields()["head"],
     )  # fmt: skip
     kernels = StepKernels(terms, module.step, _tail_kernel(variant))
     _compile_step(kernels, tag, variant)

@@ -321,10 +321,12 @@ def _child(jobs) -> int:
         modname, _, path = where.partition("=")
         if kind != "tail" or not modname or not path:
             return 2
-        spec = importlib.util.spec_from_file_location(modname, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[modname] = module
-        spec.loader.exec_module(module)
+        module = sys.modules.get(modname)  # a forked child has it already
+        if module is None:
+            spec = importlib.util.spec_from_file_location(modname, path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[modname] = module
+            spec.loader.exec_module(module)
         with fast._opt_level(fast.STEP_OPT_LEVEL):
             module.tail.compile(step_signature())
     return 0
